@@ -1,0 +1,383 @@
+"""Dispersion-model cards: TOML files under ``models/dispersion`` parsed into frozen dataclasses.
+
+A card is data, never code. It holds the order ``I`` of the modified dispersion relation and a
+list of terms; each term adds ``coefficient × (1+z)^p × HI(z)^q`` to the coefficient function
+``B_m`` of the paper (arXiv:2412.16048, eq. MDRpertGen2), so that the light-distance function is
+
+    κ_*(z) = ∫_0^z Σ_terms coefficient · (1+z')^(m+p) · HI(z')^q / E(z') dz'
+
+(PHYSICS.md). A coefficient is a number or a linear combination of the card's named parameters
+(plus an optional constant), e.g. ``coefficient = { eta2 = 2.0, eta3 = 4.0 }``.
+
+Example card::
+
+    name = "JP"
+    title = "Jacob & Piran"
+    order = 1
+    references = ["T. Jacob and T. Piran, JCAP 01 (2008) 031, arXiv:0712.2170"]
+
+    [[terms]]
+    m = 1
+    coefficient = 1.0
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bayeslag._toml import (
+    CardError,
+    as_float,
+    check_keys,
+    get_int,
+    get_references,
+    get_str,
+    read_toml,
+)
+
+__all__ = [
+    "CardError",
+    "DispersionCard",
+    "Term",
+    "available",
+    "builtin_dirs",
+    "load",
+    "load_file",
+]
+
+_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
+_CONST_KEY = "const"
+
+_TOP_KEYS = {"name", "title", "order", "references", "description", "parameters", "terms",
+             "aliases", "paper_label"}
+_TERM_KEYS = {"m", "p", "q", "coefficient", "note"}
+
+
+@dataclass(frozen=True)
+class Term:
+    """One term of a card: ``(constant + Σ_j factor_j θ_j) × (1+z)^p × HI(z)^q`` added to B_m.
+
+    Attributes
+    ----------
+    m, p, q : int
+        Index of B_m, power of (1+z) inside B_m, power of HI(z) = E(z)·∫_0^z dz'/E(z').
+    constant : float
+        Numeric part of the coefficient.
+    linear : tuple of (str, float)
+        Parameter names and their factors in the coefficient.
+    """
+
+    m: int
+    p: int
+    q: int
+    constant: float
+    linear: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def power(self) -> int:
+        """Power of (1+z) in the integrand: m from (1+z)^m of eq. kappaB, plus p from B_m."""
+        return self.m + self.p
+
+
+@dataclass(frozen=True)
+class DispersionCard:
+    """A lag-redshift model: the order I and the terms of its B_m (frozen, hashable).
+
+    Attributes
+    ----------
+    name : str
+        Short name used on the command line (``JP``, ``DSR2``, ...).
+    order : int
+        Order I of the MDR in 1/Λ (1 linear, 2 quadratic).
+    parameters : tuple of str
+        Names of the card's free coefficients (empty for fixed models).
+    defaults : tuple of float
+        Default values of the parameters, used when none are given.
+    terms : tuple of Term
+    """
+
+    name: str
+    title: str
+    order: int
+    terms: tuple[Term, ...]
+    parameters: tuple[str, ...] = ()
+    defaults: tuple[float, ...] = ()
+    references: tuple[str, ...] = ()
+    description: str = ""
+    aliases: tuple[str, ...] = ()
+    paper_label: str = ""
+    path: str = ""
+
+    @property
+    def num_parameters(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def exponents(self) -> tuple[tuple[int, int], ...]:
+        """Static structure of the integrand: (power of 1+z, power of HI) for each term."""
+        return tuple((t.power, t.q) for t in self.terms)
+
+    @property
+    def needs_hi(self) -> bool:
+        return any(t.q != 0 for t in self.terms)
+
+    def coefficient_matrix(self) -> np.ndarray:
+        """Matrix A (num_terms × (1 + num_parameters)): term coefficients = A @ [1, θ]."""
+        a = np.zeros((len(self.terms), 1 + self.num_parameters))
+        index = {p: i + 1 for i, p in enumerate(self.parameters)}
+        for k, term in enumerate(self.terms):
+            a[k, 0] = term.constant
+            for pname, factor in term.linear:
+                a[k, index[pname]] += factor
+        return a
+
+    def parameter_vector(self, params: Mapping[str, float] | Sequence[float] | None = None
+                         ) -> np.ndarray:
+        """The parameter values θ as an array in the card's order (defaults where not given)."""
+        if params is None:
+            return np.asarray(self.defaults, dtype=np.float64)
+        if isinstance(params, Mapping):
+            unknown = sorted(set(params) - set(self.parameters))
+            if unknown:
+                raise KeyError(
+                    f"card '{self.name}' has no parameter(s) {', '.join(unknown)}; "
+                    f"its parameters are: {', '.join(self.parameters) or '(none)'}")
+            return np.asarray([float(params.get(p, d)) for p, d in
+                               zip(self.parameters, self.defaults, strict=True)])
+        vec = np.asarray(params, dtype=np.float64).reshape(-1)
+        if vec.shape != (self.num_parameters,):
+            raise ValueError(f"card '{self.name}' expects {self.num_parameters} parameter values "
+                             f"({', '.join(self.parameters)}), got {vec.shape[0]}")
+        return vec
+
+    def term_coefficients(self, params: Mapping[str, float] | Sequence[float] | None = None
+                          ) -> np.ndarray:
+        """Numeric coefficient of each term at the given (or default) parameter values."""
+        theta = self.parameter_vector(params)
+        return self.coefficient_matrix() @ np.concatenate([[1.0], theta])
+
+    def with_parameters(self, **values: float) -> DispersionCard:
+        """A copy of the card whose default parameter values are replaced by ``values``."""
+        theta = self.parameter_vector(values)
+        return _replace(self, defaults=tuple(float(v) for v in theta))
+
+    def b_m_text(self) -> str:
+        """Human-readable B_m, e.g. ``B_1 = 1; B_-1 = -1`` (for tables)."""
+        parts: dict[int, list[str]] = {}
+        for t in self.terms:
+            pieces = []
+            if t.constant != 0 or not t.linear:
+                pieces.append(_fmt(t.constant))
+            for pname, factor in t.linear:
+                mag = "" if abs(factor) == 1 else f"{_fmt(abs(factor))}·"
+                sign = "-" if factor < 0 else "+"
+                pieces.append(f"{sign}{mag}{pname}")
+            c = " ".join(pieces).lstrip("+")
+            c = c.replace(" +", " + ").replace(" -", " - ")
+            factors = [f"({c})" if len(pieces) > 1 else c]
+            if t.p:
+                factors.append(f"(1+z)^{t.p}")
+            if t.q:
+                factors.append("HI" if t.q == 1 else f"HI^{t.q}")
+            parts.setdefault(t.m, []).append("·".join(factors))
+        return "; ".join(f"B_{m} = " + " + ".join(v) for m, v in parts.items())
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _replace(card: DispersionCard, **changes: Any) -> DispersionCard:
+    from dataclasses import replace
+
+    return replace(card, **changes)
+
+
+# ----------------------------------------------------------------------------------------------
+# parsing
+
+
+def _parse_coefficient(path: Path, value: Any, key: str, parameters: tuple[str, ...]
+                       ) -> tuple[float, tuple[tuple[str, float], ...]]:
+    if isinstance(value, dict):
+        constant = 0.0
+        linear: list[tuple[str, float]] = []
+        if not value:
+            raise CardError(path, key, "empty coefficient table; give a number or "
+                            "{ parameter = factor, ... }")
+        for pname, factor in value.items():
+            f = as_float(path, factor, f"{key}.{pname}")
+            if pname == _CONST_KEY:
+                constant += f
+            elif pname in parameters:
+                linear.append((pname, f))
+            else:
+                raise CardError(path, f"{key}.{pname}",
+                                f"unknown parameter '{pname}' in coefficient; the card's "
+                                f"[parameters] are: {', '.join(parameters) or '(none)'} "
+                                f"(and '{_CONST_KEY}' for a constant part)")
+        return constant, tuple(linear)
+    return as_float(path, value, key), ()
+
+
+def _parse_dispersion(path: Path, data: dict[str, Any]) -> DispersionCard:
+    check_keys(path, data, "", _TOP_KEYS, {"name", "order", "terms"})
+    name = get_str(path, data, "name")
+    if not _CARD_NAME.match(name):
+        raise CardError(path, "name", f"card name {name!r} must start with a letter and "
+                        "contain only letters, digits, '_', '-' and '.'")
+    order = get_int(path, data, "order")
+    if order < 1:
+        raise CardError(path, "order", f"expected an integer order I >= 1, got {order}")
+
+    raw_params = data.get("parameters", {})
+    if not isinstance(raw_params, dict):
+        raise CardError(path, "parameters",
+                        "expected a table of parameter names and default values")
+    params: list[str] = []
+    defaults: list[float] = []
+    for pname, default in raw_params.items():
+        if not _IDENT.match(pname) or pname == _CONST_KEY:
+            raise CardError(path, f"parameters.{pname}",
+                            f"parameter names must be identifiers other than '{_CONST_KEY}'")
+        params.append(pname)
+        defaults.append(as_float(path, default, f"parameters.{pname}"))
+    parameters = tuple(params)
+
+    raw_terms = data["terms"]
+    if not isinstance(raw_terms, list) or not raw_terms:
+        raise CardError(path, "terms", "expected a non-empty array of tables [[terms]]")
+    terms = []
+    for i, raw in enumerate(raw_terms):
+        where = f"terms[{i}]."
+        if not isinstance(raw, dict):
+            raise CardError(path, f"terms[{i}]", "expected a table with keys m, p, q, coefficient")
+        check_keys(path, raw, where, _TERM_KEYS, {"m", "coefficient"})
+        m = get_int(path, raw, "m", where)
+        p = get_int(path, raw, "p", where, default=0)
+        q = get_int(path, raw, "q", where, default=0)
+        if q < 0:
+            raise CardError(path, f"{where}q", f"expected a power q >= 0 of HI(z), got {q}")
+        constant, linear = _parse_coefficient(path, raw["coefficient"], f"{where}coefficient",
+                                              parameters)
+        if "note" in raw:
+            get_str(path, raw, "note", where)
+        terms.append(Term(m=m, p=p, q=q, constant=constant, linear=linear))
+
+    aliases = data.get("aliases", [])
+    if not isinstance(aliases, list) or not all(isinstance(a, str) for a in aliases):
+        raise CardError(path, "aliases", "expected a list of strings")
+    return DispersionCard(
+        name=name,
+        title=get_str(path, data, "title", default=name),
+        order=order,
+        terms=tuple(terms),
+        parameters=parameters,
+        defaults=tuple(defaults),
+        references=get_references(path, data),
+        description=get_str(path, data, "description", default=""),
+        aliases=tuple(aliases),
+        paper_label=get_str(path, data, "paper_label", default=""),
+        path=str(path),
+    )
+
+
+def load_file(path: str | Path) -> DispersionCard:
+    """Parse and validate one dispersion card file (anywhere on disk)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"dispersion card file not found: {path}")
+    return _parse_dispersion(path, read_toml(path))
+
+
+# ----------------------------------------------------------------------------------------------
+# built-in registry
+
+
+def builtin_dirs(kind: str) -> list[Path]:
+    """Folders holding the built-in cards of one kind (``dispersion`` or ``sources``).
+
+    In a wheel the cards are shipped inside the package (``bayeslag/_builtin_models``); in a
+    source checkout or an editable install they are the repository's top-level ``models/``.
+    """
+    here = Path(__file__).resolve().parent
+    candidates = [here / "_builtin_models" / kind, here.parent / "models" / kind]
+    return [c for c in candidates if c.is_dir()]
+
+
+@functools.cache
+def _registry(kind: str) -> dict[str, Path]:
+    reg: dict[str, Path] = {}
+    for folder in builtin_dirs(kind):
+        for f in sorted(folder.glob("*.toml")):
+            data = read_toml(f)
+            name = data.get("name", f.stem)
+            if not isinstance(name, str):
+                raise CardError(f, "name", "expected a string")
+            reg.setdefault(name, f)
+            for alias in data.get("aliases", []) or []:
+                reg.setdefault(str(alias), f)
+        if reg:
+            break  # the first folder found wins: never mix a wheel's cards with a checkout's
+    return reg
+
+
+def _canonical_names(kind: str) -> list[str]:
+    reg = _registry(kind)
+    names = []
+    for name, f in reg.items():
+        if read_toml(f).get("name") == name:
+            names.append(name)
+    return names
+
+
+def available() -> list[str]:
+    """Names of the built-in dispersion cards, in a stable order (sorted by file name)."""
+    return _canonical_names("dispersion")
+
+
+def _looks_like_path(name: str) -> bool:
+    return name.endswith(".toml") or "/" in name or "\\" in name
+
+
+def _lookup(kind: str, name: str) -> Path:
+    reg = _registry(kind)
+    if name in reg:
+        return reg[name]
+    folded = {k.lower(): v for k, v in reg.items()}
+    if name.lower() in folded:
+        return folded[name.lower()]
+    raise KeyError(f"unknown {'model' if kind == 'dispersion' else 'source'} '{name}'; "
+                   f"available: {', '.join(_canonical_names(kind))} "
+                   "(or give the path of a .toml card)")
+
+
+@functools.cache
+def _load_cached(path: str) -> DispersionCard:
+    return load_file(path)
+
+
+def load(name: str | Path) -> DispersionCard:
+    """Load a dispersion card by built-in name (case-insensitive) or by file path.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name; the message lists the available names.
+    CardError
+        For a malformed card; the message names the file and the key.
+    """
+    if isinstance(name, DispersionCard):
+        return name
+    text = str(name)
+    if isinstance(name, Path) or _looks_like_path(text):
+        return _load_cached(str(Path(text).resolve()))
+    return _load_cached(str(_lookup("dispersion", text)))

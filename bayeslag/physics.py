@@ -1,0 +1,250 @@
+"""Cosmology, the light-distance function κ_*(z) of any dispersion card, delays and λ ↔ Λ.
+
+Everything here is plain ``jax.numpy``: jit-able, differentiable and vectorised. Units inside
+(PHYSICS.md): energies in TeV, times in s, H0 in km s^-1 Mpc^-1 (converted once to s^-1 by
+:func:`hubble_rate`), redshift dimensionless.
+
+Integrals use fixed-order Gauss–Legendre quadrature on [0, z]. The integrands are analytic on
+the real axis; the nearest singularity of 1/E(z) for the default cosmology is at
+z ≈ −0.35 ± 1.12i, so a 64-node rule converges to round-off for 0 ≤ z ≲ 20 (tested against
+scipy's adaptive quadrature to 1e-12 relative). The nested integral I(z) inside HI(z) terms is
+the same rule applied at each outer node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayeslag._config import require_x64
+from bayeslag.cards import DispersionCard
+
+__all__ = [
+    "DEFAULT_COSMOLOGY",
+    "MPC_KM",
+    "PLANCK_ENERGY_GEV",
+    "Cosmology",
+    "comoving_integral",
+    "delay",
+    "efunc",
+    "hi_function",
+    "hubble_rate",
+    "kappa_basis",
+    "kappa_star",
+    "lambda_from_scale",
+    "scale_from_lambda",
+    "term_integrals",
+]
+
+#: One megaparsec in km (IAU 2012/2015: au = 149 597 870.7 km, pc = 648000/π au).
+MPC_KM = 3.0856775814913673e19
+#: Planck energy [GeV] (PHYSICS.md).
+PLANCK_ENERGY_GEV = 1.22089e19
+_TEV_PER_GEV = 1e-3
+
+DEFAULT_NUM_NODES = 64
+
+
+class Cosmology(NamedTuple):
+    """Flat ΛCDM without radiation: E(z) = sqrt(Ωm (1+z)^3 + ΩΛ) (a JAX pytree).
+
+    Attributes
+    ----------
+    H0 : float [km s^-1 Mpc^-1]
+    Om0 : float
+        Matter density Ωm.
+    Ode0 : float
+        Dark-energy density ΩΛ.
+    """
+
+    H0: float = 73.0
+    Om0: float = 0.315
+    Ode0: float = 0.685
+
+    @classmethod
+    def flat(cls, H0: float = 73.0, Om0: float = 0.315, Ode0: float | None = None) -> Cosmology:
+        """A validated flat cosmology; ΩΛ defaults to 1 − Ωm.
+
+        Raises ``ValueError`` for non-finite or non-positive H0, Ωm outside [0, 1], or
+        Ωm + ΩΛ ≠ 1 (the E(z) of PHYSICS.md has no curvature term).
+        """
+        ode = 1.0 - Om0 if Ode0 is None else Ode0
+        if not np.isfinite(H0) or H0 <= 0:
+            raise ValueError(f"H0 must be a positive number of km/s/Mpc, got {H0!r}")
+        if not (0.0 <= Om0 <= 1.0):
+            raise ValueError(f"Om0 must lie in [0, 1], got {Om0!r}")
+        if abs(Om0 + ode - 1.0) > 1e-9:
+            raise ValueError(f"flat ΛCDM needs Om0 + Ode0 = 1, got {Om0} + {ode} = {Om0 + ode}")
+        return cls(float(H0), float(Om0), float(ode))
+
+
+DEFAULT_COSMOLOGY = Cosmology()
+
+
+def hubble_rate(H0: float | jax.Array) -> jax.Array:
+    """H0 in s^-1 from H0 in km s^-1 Mpc^-1."""
+    return jnp.asarray(H0) / MPC_KM
+
+
+def efunc(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY) -> jax.Array:
+    """E(z) = H(z)/H0 = sqrt(Ωm (1+z)^3 + ΩΛ)."""
+    return jnp.sqrt(cosmo.Om0 * (1.0 + z) ** 3 + cosmo.Ode0)
+
+
+def _gauss_legendre(num_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(num_nodes)
+    return x, w
+
+
+def _nodes(z: jax.Array, num_nodes: int) -> tuple[jax.Array, jax.Array]:
+    """Nodes z'(..., n) on [0, z] and their weights (..., n) including the Jacobian z/2."""
+    x, w = _gauss_legendre(num_nodes)
+    z = jnp.asarray(z)[..., None]
+    return 0.5 * z * (1.0 + x), 0.5 * z * w
+
+
+def comoving_integral(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+                      num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
+    """H0 · I(z) = ∫_0^z dz'/E(z') (dimensionless; H0·c⁻¹ × comoving distance)."""
+    nodes, weights = _nodes(z, num_nodes)
+    return jnp.sum(weights / efunc(nodes, cosmo), axis=-1)
+
+
+def hi_function(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+                num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
+    """HI(z) = H(z) · I(z) = E(z) ∫_0^z dz'/E(z') (dimensionless, paper sec. II.C)."""
+    return efunc(z, cosmo) * comoving_integral(z, cosmo, num_nodes)
+
+
+def term_integrals(z: jax.Array, exponents: tuple[tuple[int, int], ...],
+                   cosmo: Cosmology = DEFAULT_COSMOLOGY,
+                   num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
+    """∫_0^z (1+z')^a HI(z')^q / E(z') dz' for each static (a, q) in ``exponents``.
+
+    Returns an array of shape ``z.shape + (len(exponents),)``.
+    """
+    z = jnp.asarray(z, dtype=jnp.float64)
+    nodes, weights = _nodes(z, num_nodes)
+    inv_e = 1.0 / efunc(nodes, cosmo)
+    one_plus = 1.0 + nodes
+    hi = hi_function(nodes, cosmo, num_nodes) if any(q for _, q in exponents) else None
+    cols = []
+    for a, q in exponents:
+        integrand = inv_e * one_plus ** a
+        if q:
+            integrand = integrand * hi ** q
+        cols.append(jnp.sum(weights * integrand, axis=-1))
+    return jnp.stack(cols, axis=-1)
+
+
+def _theta(card: DispersionCard, params: Mapping[str, float] | Sequence[float] | jax.Array | None
+           ) -> jax.Array:
+    """Parameter vector in the card's order; traced values pass through untouched."""
+    if params is None:
+        return jnp.asarray(card.defaults, dtype=jnp.float64)
+    if isinstance(params, Mapping):
+        unknown = sorted(set(params) - set(card.parameters))
+        if unknown:
+            raise KeyError(f"card '{card.name}' has no parameter(s) {', '.join(unknown)}; "
+                           f"its parameters are: {', '.join(card.parameters) or '(none)'}")
+        vals = [jnp.asarray(params.get(p, d), dtype=jnp.float64)
+                for p, d in zip(card.parameters, card.defaults, strict=True)]
+        return jnp.stack(vals) if vals else jnp.zeros((0,))
+    theta = jnp.asarray(params, dtype=jnp.float64).reshape(-1)
+    if theta.shape[0] != card.num_parameters:
+        raise ValueError(f"card '{card.name}' expects {card.num_parameters} parameter values "
+                         f"({', '.join(card.parameters)}), got {theta.shape[0]}")
+    return theta
+
+
+def kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+                num_nodes: int = DEFAULT_NUM_NODES) -> tuple[jax.Array, jax.Array]:
+    """κ_* as a basis linear in the card's parameters: κ_*(z; θ) = offset(z) + basis(z) @ θ.
+
+    Parameters
+    ----------
+    z : array [dimensionless]
+    card : DispersionCard (static)
+
+    Returns
+    -------
+    offset : array, shape z.shape
+        Contribution of the constant parts of the coefficients.
+    basis : array, shape z.shape + (card.num_parameters,)
+        One function of z per parameter.
+    """
+    require_x64()
+    ints = term_integrals(z, card.exponents, cosmo, num_nodes)
+    a = jnp.asarray(card.coefficient_matrix())
+    full = ints @ a
+    return full[..., 0], full[..., 1:]
+
+
+def kappa_star(z: jax.Array, card: DispersionCard,
+               params: Mapping[str, float] | Sequence[float] | jax.Array | None = None,
+               cosmo: Cosmology = DEFAULT_COSMOLOGY,
+               num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
+    """Dimensionless light-distance function κ_*(z) = H0 κ(z) (paper eqs. kappaB, DtKappa).
+
+    κ_*(z) = ∫_0^z Σ_m B_m(z') (1+z')^m / E(z') dz'
+
+    Parameters
+    ----------
+    z : array [dimensionless]
+        Redshift(s); any shape.
+    card : DispersionCard
+        The lag-redshift model (static under jit).
+    params : mapping, sequence or array, optional
+        Values of the card's parameters (e.g. η1, η2, η3); the card's defaults if omitted.
+    cosmo : Cosmology
+
+    Returns
+    -------
+    array, shape z.shape
+    """
+    offset, basis = kappa_basis(z, card, cosmo, num_nodes)
+    theta = _theta(card, params)
+    return offset + basis @ theta
+
+
+def delay(energy: jax.Array, lam: jax.Array, kappa: jax.Array, order: int,
+          e_ref: float | jax.Array = 0.0) -> jax.Array:
+    """Arrival delay Δt(E) = λ · κ_*(z) · (I+1)/2 · (E^I − E_ref^I)  [s].
+
+    Parameters
+    ----------
+    energy : array [TeV]
+    lam : float or array [s TeV^-I]
+        Lag parameter λ = 1/(H0 Λ^I); λ > 0 is subluminal for κ_* > 0.
+    kappa : float or array
+        κ_*(z) of the source.
+    order : int
+        Order I of the MDR (static).
+    e_ref : float [TeV]
+        Reference energy; 0 unless the source card says otherwise.
+    """
+    factor = 0.5 * (order + 1)
+    return lam * kappa * factor * (energy ** order - jnp.asarray(e_ref) ** order)
+
+
+def lambda_from_scale(scale_gev: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:
+    """λ = 1 / (H0 Λ^I) [s TeV^-I] for a scale Λ [GeV] (positive: the subluminal sign)."""
+    scale_tev = jnp.asarray(scale_gev) * _TEV_PER_GEV
+    return 1.0 / (hubble_rate(H0) * scale_tev ** order)
+
+
+def scale_from_lambda(lam: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:
+    """Λ = (H0 |λ|)^(-1/I) [GeV] for a lag parameter λ [s TeV^-I]; λ = 0 gives +inf."""
+    lam = jnp.abs(jnp.asarray(lam, dtype=jnp.float64))
+    with np.errstate(divide="ignore"):
+        scale_tev = (hubble_rate(H0) * lam) ** (-1.0 / order)
+    return scale_tev / _TEV_PER_GEV
+
+
+def lambda_planck(order: int = 1, H0: float = 73.0) -> float:
+    """λ for Λ = E_P (34.6 s/TeV for I = 1 and H0 = 73; the paper's 36 s/TeV is H0 = 70)."""
+    return float(lambda_from_scale(PLANCK_ENERGY_GEV, order, H0))
