@@ -30,6 +30,8 @@ def read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise CardError(path, "<file>", f"not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise CardError(path, "<file>", f"not valid TOML: not UTF-8 text ({exc})") from None
 
 
 def check_keys(path: Path, table: dict[str, Any], where: str, allowed: set[str],

@@ -77,6 +77,8 @@ class Cosmology(NamedTuple):
             raise ValueError(f"H0 must be a positive number of km/s/Mpc, got {H0!r}")
         if not (0.0 <= Om0 <= 1.0):
             raise ValueError(f"Om0 must lie in [0, 1], got {Om0!r}")
+        if not np.isfinite(ode):
+            raise ValueError(f"Ode0 must be a finite number, got {ode!r}")
         if abs(Om0 + ode - 1.0) > 1e-9:
             raise ValueError(f"flat ΛCDM needs Om0 + Ode0 = 1, got {Om0} + {ode} = {Om0 + ode}")
         return cls(float(H0), float(Om0), float(ode))
