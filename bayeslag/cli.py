@@ -149,6 +149,166 @@ def cmd_kappa(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sources(args: argparse.Namespace) -> int:
+    from bayeslag.sources import available_sources, load_source
+
+    cards = [load_source(n) for n in available_sources()]
+    if args.json:
+        _print_json({"sources": [
+            {"name": c.name, "title": c.title, "instrument": c.instrument,
+             "redshift": c.redshift, "t_min_s": c.t_min, "t_max_s": c.t_max,
+             "e_min_tev": c.e_min, "e_max_tev": c.e_max, "num_events": c.num_events,
+             "e_ref_tev": c.e_ref, "template": c.template_kind, "spectrum": c.spectrum_kind,
+             "backgrounds": [{"name": n, "fraction": f} for n, f, _ in c.backgrounds],
+             "approximate": c.approximate, "note": c.note, "references": list(c.references),
+             "path": c.path} for c in cards]})
+        return 0
+    rows = [[c.name, c.instrument, f"{c.redshift:g}", f"{c.t_min:g}-{c.t_max:g}",
+             f"{c.e_min:g}-{c.e_max:g}", str(c.num_events), c.template_kind,
+             f"{1 - c.signal_fraction:g}", "yes" if c.approximate else "no"] for c in cards]
+    print(_table(rows, ["name", "instrument", "z", "window [s]", "E [TeV]", "events",
+                        "template", "bkg frac", "approx."]))
+    return 0
+
+
+def _card_for_order(model: str, order: int | None):
+    from bayeslag.cards import load
+
+    card = load(model)
+    if order is None or order == card.order:
+        return card
+    try:
+        alt = load(f"{card.name}{order}")
+    except KeyError:
+        raise CLIError(f"card '{card.name}' has order {card.order}; no order-{order} variant "
+                       f"'{card.name}{order}' exists (write one, see README)") from None
+    if alt.order != order:
+        raise CLIError(f"card '{alt.name}' has order {alt.order}, not {order}")
+    return alt
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from bayeslag.events import write_events
+    from bayeslag.simulate import simulate
+    from bayeslag.sources import load_source
+
+    source = load_source(args.source)
+    card = _card_for_order(args.model, args.order)
+    if args.realizations < 1:
+        raise CLIError(f"--realizations must be >= 1, got {args.realizations}")
+    if not args.boost > 0:
+        raise CLIError(f"--boost must be > 0, got {args.boost}")
+    if not math.isfinite(args.lag):
+        raise CLIError(f"--lag must be finite, got {args.lag}")
+    out = Path(args.out)
+    if out.suffix.lower() not in (".fits", ".fit", ".csv", ".tsv", ".gz"):
+        raise CLIError(f"--out must end in .fits or .csv (got {out.name})")
+    batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
+                     num_realizations=args.realizations, mode=args.mode,
+                     params=_params(args.param) or None)
+    written = []
+    if args.split and args.realizations > 1:
+        suffix = "".join(out.suffixes)
+        stem = out.name[: -len(suffix)] if suffix else out.name
+        for i in range(batch.num_realizations):
+            target = out.with_name(f"{stem}_{i:04d}{suffix}")
+            written.append(write_events(batch.event_list(i), target, overwrite=args.overwrite))
+    else:
+        lst = batch.event_list(0) if args.realizations == 1 else batch.to_event_list()
+        written.append(write_events(lst, out, overwrite=args.overwrite))
+    summary = {"source": source.name, "model": card.name, "order": card.order,
+               "lambda": args.lag, "boost": args.boost, "realizations": args.realizations,
+               "mode": args.mode, "seed": args.seed,
+               "num_events": [int(c) for c in batch.counts],
+               "files": [str(w) for w in written]}
+    if args.json:
+        _print_json(summary)
+    else:
+        for w in written:
+            print(f"wrote {w}")
+    return 0
+
+
+def _read(path: str, args: argparse.Namespace):
+    from bayeslag.events import read_events
+
+    return read_events(path, time_unit=getattr(args, "time_unit", None),
+                       energy_unit=getattr(args, "energy_unit", None))
+
+
+def cmd_events(args: argparse.Namespace) -> int:
+    from bayeslag.events import summarize
+
+    summary = summarize(_read(args.path, args))
+    if args.json:
+        _print_json(summary)
+        return 0
+    for key, value in summary.items():
+        print(f"{key:>16}: {value}")
+    return 0
+
+
+def _event_source_pairs(args: argparse.Namespace):
+    from bayeslag.likelihood import event_data
+    from bayeslag.sources import load_source
+
+    events = args.events or []
+    sources = args.source or []
+    if not events:
+        raise CLIError("give at least one --events PATH --source NAME pair")
+    if len(events) != len(sources):
+        raise CLIError(f"--events and --source come in pairs: got {len(events)} --events and "
+                       f"{len(sources)} --source")
+    pairs = []
+    for path, name in zip(events, sources, strict=True):
+        card = load_source(name)
+        lst = _read(path, args)
+        if lst.num_realizations > 1:
+            if args.realization is None:
+                raise CLIError(f"{path} holds {lst.num_realizations} realisations; choose one "
+                               "with --realization K")
+            parts = lst.split_realizations()
+            if not 0 <= args.realization < len(parts):
+                raise CLIError(f"--realization {args.realization} out of range for {path} "
+                               f"(0..{len(parts) - 1})")
+            lst = parts[args.realization]
+        try:
+            data = event_data(lst, card, on_outside=args.on_outside)
+        except ValueError as exc:
+            raise CLIError(f"{path}: {exc}") from None
+        pairs.append((data, card))
+    return pairs
+
+
+def cmd_limits(args: argparse.Namespace) -> int:
+    from bayeslag.frequentist import lag_limits
+
+    pairs = _event_source_pairs(args)
+    card = _card_for_order(args.model, None)
+    result = lag_limits(pairs, card, params=_params(args.param) or None,
+                        cosmo=_cosmology(args))
+    out = result.to_dict()
+    if args.json:
+        _print_json(out)
+        return 0
+    print(f"model {result.model} (order {result.order}), sources: {', '.join(result.sources)}, "
+          f"{result.num_events} events, H0 = {result.H0:g}")
+
+    def fmt(x):
+        return "unbounded" if x is None else f"{x:.6g}"
+
+    print(f"  lambda_min      = {fmt(result.lambda_min)} s/TeV^{result.order}")
+    print(f"  lambda_lim_low  = {fmt(result.lambda_lim_low)}")
+    print(f"  lambda_lim_high = {fmt(result.lambda_lim_high)}")
+    print(f"  Lambda > {fmt(result.Lambda_limit_subluminal_GeV)} GeV "
+          f"({fmt(result.Lambda_limit_subluminal_EP)} E_P) subluminal")
+    print(f"  Lambda > {fmt(result.Lambda_limit_superluminal_GeV)} GeV "
+          f"({fmt(result.Lambda_limit_superluminal_EP)} E_P) superluminal")
+    for note in result.notes:
+        print(f"  note: {note}")
+    return 0
+
+
 # ----------------------------------------------------------------------------------------------
 # parser
 
@@ -183,6 +343,54 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write Fig. 1 (κ_* of the six paper models) as PNG and PDF")
     _add_cosmology(p)
     commands["kappa"] = cmd_kappa
+
+    p = sub.add_parser("sources", help="table of the source cards")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    commands["sources"] = cmd_sources
+
+    p = sub.add_parser("simulate", help="simulate event lists of a source with an injected lag")
+    p.add_argument("--source", required=True, metavar="NAME|CARD.toml")
+    p.add_argument("--model", required=True, metavar="NAME|CARD.toml",
+                   help="dispersion card giving κ_*(z) and the order")
+    p.add_argument("--lag", type=float, required=True, metavar="LAMBDA",
+                   help="λ [s/TeV^I]; 0 for no lag (34.6 is Λ = E_P for JP at H0 = 73)")
+    p.add_argument("--order", type=int, default=None,
+                   help="order I; selects the card's order-I variant (JP --order 2 → JP2)")
+    p.add_argument("--boost", type=float, default=1.0, help="× the card's number of events")
+    p.add_argument("--realizations", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--mode", choices=("fixed", "poisson"), default="fixed")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    p.add_argument("--split", action="store_true",
+                   help="one file per realisation (PATH_0000.ext, ...) instead of one file "
+                   "with a realization column")
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--out", required=True, metavar="PATH", help=".fits or .csv")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    commands["simulate"] = cmd_simulate
+
+    p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV)")
+    p.add_argument("path")
+    p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
+    p.add_argument("--energy-unit", default=None,
+                   help="unit of the energy column if the file has none")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    commands["events"] = cmd_events
+
+    p = sub.add_parser("limits", help="frequentist λ_min and 95 %% limits (the paper's method)")
+    p.add_argument("--events", action="append", metavar="PATH")
+    p.add_argument("--source", action="append", metavar="NAME|CARD.toml")
+    p.add_argument("--model", required=True, metavar="NAME|CARD.toml")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    p.add_argument("--realization", type=int, default=None,
+                   help="realisation to analyse in a multi-realisation simulator file")
+    p.add_argument("--on-outside", choices=("raise", "drop"), default="raise",
+                   help="events outside the source window: error (default) or drop, counted")
+    p.add_argument("--time-unit", default=None)
+    p.add_argument("--energy-unit", default=None)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cosmology(p)
+    commands["limits"] = cmd_limits
 
     parser.set_defaults(_commands=commands)
     return parser

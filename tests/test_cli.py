@@ -119,3 +119,96 @@ def test_console_script_installed(tmp_path):
                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["model"] == "JP"
+
+
+# ---------------------------------------------------------------------------------------------
+# sources, simulate, events, limits
+
+
+def test_sources_table_and_json(capsys):
+    assert main(["sources"]) == 0
+    out = capsys.readouterr().out
+    for name in ("mkn501_magic2005", "pks2155_hess2006", "grb190114c_magic", "grb090510_lat"):
+        assert name in out
+    obj = run_json(capsys, ["sources", "--json"])
+    mkn = next(s for s in obj["sources"] if s["name"] == "mkn501_magic2005")
+    # values of the issue's table
+    assert mkn["redshift"] == 0.034 and mkn["num_events"] == 1491 and not mkn["approximate"]
+
+
+def test_simulate_then_events_then_limits(tmp_path, capsys):
+    """simulate → file → events summary → limits, through the CLI only."""
+    out = tmp_path / "grb.fits"
+    sim = run_json(capsys, ["simulate", "--source", "grb090510_lat", "--model", "JP",
+                            "--lag", "0", "--seed", "5", "--out", str(out), "--json"])
+    assert sim["num_events"] == [60] and out.exists()
+    ev = run_json(capsys, ["events", str(out), "--json"])
+    for key in ("num_events", "time_min_s", "time_max_s", "energy_min_tev", "energy_max_tev",
+                "units_found"):
+        assert key in ev
+    assert ev["num_events"] == 60 and 0.5 <= ev["time_min_s"] <= ev["time_max_s"] <= 1.45
+    lim = run_json(capsys, ["limits", "--events", str(out), "--source", "grb090510_lat",
+                            "--model", "JP", "--json"])
+    for key in ("model", "sources", "num_events", "lambda_min", "lambda_lim_low",
+                "lambda_lim_high", "Lambda_limit_subluminal_GeV",
+                "Lambda_limit_superluminal_GeV", "neg2logL_min"):
+        assert key in lim
+    assert lim["sources"] == ["grb090510_lat"] and lim["num_events"] == 60
+
+
+def test_simulate_several_realisations_one_file_and_split(tmp_path, capsys):
+    one = tmp_path / "mkn.csv"
+    run_json(capsys, ["simulate", "--source", "mkn501_magic2005", "--model", "JP", "--lag",
+                      "34.6", "--realizations", "3", "--seed", "1", "--out", str(one),
+                      "--json"])
+    ev = run_json(capsys, ["events", str(one), "--json"])
+    assert ev["num_realizations"] == 3 and ev["num_events"] == 3 * 1491
+    # a multi-realisation file needs --realization for limits
+    assert main(["limits", "--events", str(one), "--source", "mkn501_magic2005", "--model",
+                 "JP"]) == 2
+    assert "--realization" in capsys.readouterr().err
+    lim = run_json(capsys, ["limits", "--events", str(one), "--source", "mkn501_magic2005",
+                            "--model", "JP", "--realization", "2", "--json"])
+    assert lim["num_events"] == 1491
+    split = tmp_path / "s.csv"
+    sim = run_json(capsys, ["simulate", "--source", "mkn501_magic2005", "--model", "JP",
+                            "--lag", "0", "--realizations", "2", "--split", "--out", str(split),
+                            "--json"])
+    assert [Path(f).name for f in sim["files"]] == ["s_0000.csv", "s_0001.csv"]
+
+
+def test_limits_reads_user_csv_with_units(tmp_path, capsys):
+    """A user's CSV with a `time [s],energy [MeV]` header is read in those units."""
+    rng = np.random.default_rng(0)
+    t = rng.normal(0.8, 0.05, 40).clip(0.55, 1.4)
+    e_mev = rng.uniform(150.0, 30000.0, 40)  # inside the card's 1e-4 .. 0.031 TeV
+    path = tmp_path / "user.csv"
+    path.write_text("time [s],energy [MeV]\n" + "".join(f"{a!r},{b!r}\n" for a, b in
+                                                        zip(t.tolist(), e_mev.tolist(),
+                                                            strict=True)))
+    ev = run_json(capsys, ["events", str(path), "--json"])
+    assert ev["energy_max_tev"] == pytest.approx(e_mev.max() / 1e6, rel=1e-15)
+    lim = run_json(capsys, ["limits", "--events", str(path), "--source", "grb090510_lat",
+                            "--model", "SpaM", "--json"])
+    assert lim["model"] == "SpaM" and lim["num_events"] == 40
+
+
+def test_limits_combined_and_errors(tmp_path, capsys):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    main(["simulate", "--source", "grb090510_lat", "--model", "JP", "--lag", "0", "--out",
+          str(a)])
+    main(["simulate", "--source", "grb190114c_magic", "--model", "JP", "--lag", "0", "--out",
+          str(b)])
+    capsys.readouterr()
+    lim = run_json(capsys, ["limits", "--events", str(a), "--source", "grb090510_lat",
+                            "--events", str(b), "--source", "grb190114c_magic", "--model",
+                            "DSR2", "--json"])
+    assert lim["sources"] == ["grb090510_lat", "grb190114c_magic"]
+    assert lim["num_events"] == 760
+    # mismatched source card
+    assert main(["limits", "--events", str(a), "--source", "mkn501_magic2005", "--model",
+                 "JP"]) == 2
+    assert "cannot be analysed with the source card" in capsys.readouterr().err
+    # unpaired arguments
+    assert main(["limits", "--events", str(a), "--model", "JP"]) == 2
+    assert "pairs" in capsys.readouterr().err

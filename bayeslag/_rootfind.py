@@ -1,0 +1,163 @@
+"""Fixed-iteration, vmappable 1-D minimisation and root finding for smooth profiles.
+
+The frequentist analysis (paper sec. III.B) needs, for a profile f(x) = −2 log L, the minimum
+x_min and the two crossings f(x) = f(x_min) + Δ. A coarse grid locates the global basin, then a
+safeguarded Newton iteration (bisection whenever a Newton step would leave the bracket) polishes
+each point. Everything is jnp with fixed trip counts, so the whole search vmaps over data sets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class ProfileResult(NamedTuple):
+    """Minimum and Δ-crossings of a 1-D profile; a NaN limit means no crossing in the range."""
+
+    x_min: jax.Array
+    f_min: jax.Array
+    x_low: jax.Array
+    x_high: jax.Array
+    curvature: jax.Array  # f''(x_min)
+    at_edge: jax.Array  # True if the minimum sits on the edge of the scanned range
+
+
+def _d1_d2(f: Callable[[jax.Array], jax.Array], x: jax.Array):
+    """f, f', f'' at x by forward mode (one input: cheaper than reverse mode over many events)."""
+    one = jnp.ones_like(x)
+
+    def first(y):
+        return jax.jvp(f, (y,), (one,))
+
+    (val, d1), (_, d2) = jax.jvp(first, (x,), (one,))
+    return val, d1, d2
+
+
+def _value_and_derivative(f: Callable[[jax.Array], jax.Array], x: jax.Array):
+    return jax.jvp(f, (x,), (jnp.ones_like(x),))
+
+
+def _minimise_bracketed(f, lo, hi, x0, iterations, xtol=1e-12):
+    """Safeguarded Newton on f' in [lo, hi] starting at x0; stops when the step < xtol·scale."""
+
+    def cond(state):
+        k, lo, hi, x, step = state
+        return (k < iterations) & (jnp.abs(step) > xtol * (jnp.abs(x) + (hi - lo)))
+
+    def body(state):
+        k, lo, hi, x, _ = state
+        _, d1, d2 = _d1_d2(f, x)
+        # keep the bracket on the minimum: f' < 0 means the minimum is to the right
+        lo = jnp.where(d1 < 0, x, lo)
+        hi = jnp.where(d1 < 0, hi, x)
+        newton = x - d1 / jnp.where(d2 > 0, d2, jnp.inf)
+        ok = (d2 > 0) & (newton > lo) & (newton < hi) & jnp.isfinite(newton)
+        x_new = jnp.where(ok, newton, 0.5 * (lo + hi))
+        x_new = jnp.where(d1 == 0, x, x_new)
+        return k + 1, lo, hi, x_new, x_new - x
+
+    state = (0, lo, hi, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0))
+    return jax.lax.while_loop(cond, body, state)[3]
+
+
+def _root_bracketed(f, target, lo, hi, iterations, xtol=1e-12):
+    """Root of f(x) − target in [lo, hi] where the sign changes (safeguarded Newton)."""
+    f_lo = f(lo) - target
+
+    def cond(state):
+        k, lo, hi, _, x, step = state
+        return (k < iterations) & (jnp.abs(step) > xtol * (jnp.abs(x) + (hi - lo)))
+
+    def body(state):
+        k, lo, hi, f_lo, x, _ = state
+        val, d1 = _value_and_derivative(f, x)
+        r = val - target
+        same = jnp.sign(r) == jnp.sign(f_lo)
+        lo2 = jnp.where(same, x, lo)
+        f_lo2 = jnp.where(same, r, f_lo)
+        hi2 = jnp.where(same, hi, x)
+        newton = x - r / d1
+        ok = (newton > lo2) & (newton < hi2) & jnp.isfinite(newton)
+        x_new = jnp.where(ok, newton, 0.5 * (lo2 + hi2))
+        x_new = jnp.where(r == 0, x, x_new)
+        return k + 1, lo2, hi2, f_lo2, x_new, x_new - x
+
+    x0 = 0.5 * (lo + hi)
+    state = (0, lo, hi, f_lo, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0))
+    return jax.lax.while_loop(cond, body, state)[4]
+
+
+def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: float = 3.84,
+                   newton_iterations: int = 40, values: jax.Array | None = None
+                   ) -> ProfileResult:
+    """Minimum and Δ-crossings of ``f`` on the range of ``grid`` (sorted, 1-D).
+
+    The grid must resolve the profile's basin (a few points inside the Δ-interval); the refined
+    points are exact to the iteration's convergence (~1e-12 relative for smooth profiles).
+    A crossing that does not occur inside the grid range is returned as NaN ("unbounded").
+    ``values`` may pass f on the grid when it is already known.
+    """
+    values = jax.lax.map(f, grid) if values is None else values
+    values = jnp.where(jnp.isfinite(values), values, jnp.inf)
+    n = grid.shape[0]
+    i = jnp.argmin(values)
+    lo = grid[jnp.maximum(i - 1, 0)]
+    hi = grid[jnp.minimum(i + 1, n - 1)]
+    x_min = _minimise_bracketed(f, lo, hi, grid[i], newton_iterations)
+    f_min_val, _, curv = _d1_d2(f, x_min)
+    # never report a refined minimum worse than the best grid point
+    better_grid = values[i] < f_min_val
+    x_min = jnp.where(better_grid, grid[i], x_min)
+    f_min = jnp.minimum(values[i], f_min_val)
+    target = f_min + delta
+    idx = jnp.arange(n)
+    above = values >= target
+
+    right = above & (idx > i)
+    j_r = jnp.where(jnp.any(right), jnp.argmax(right), n - 1)
+    x_high = _root_bracketed(f, target, jnp.maximum(grid[j_r - 1], x_min), grid[j_r],
+                             newton_iterations)
+    x_high = jnp.where(jnp.any(right), x_high, jnp.nan)
+
+    left = above & (idx < i)
+    j_l = jnp.where(jnp.any(left), n - 1 - jnp.argmax(left[::-1]), 0)
+    x_low = _root_bracketed(f, target, grid[j_l], jnp.minimum(grid[j_l + 1], x_min),
+                            newton_iterations)
+    x_low = jnp.where(jnp.any(left), x_low, jnp.nan)
+    return ProfileResult(x_min=x_min, f_min=f_min, x_low=x_low, x_high=x_high, curvature=curv,
+                         at_edge=(i == 0) | (i == n - 1))
+
+
+def hermite_interpolant(grid: jax.Array, values: jax.Array, derivatives: jax.Array
+                        ) -> Callable[[jax.Array], jax.Array]:
+    """Piecewise cubic Hermite interpolant through (grid, values, derivatives); NaN outside.
+
+    C¹, exact for cubics; the error on a smooth f is ≤ h⁴ max|f⁗| / 384 per interval.
+    """
+    n = grid.shape[0]
+
+    def interp(x):
+        j = jnp.clip(jnp.searchsorted(grid, x, side="right") - 1, 0, n - 2)
+        x0, x1 = grid[j], grid[j + 1]
+        h = x1 - x0
+        s = (x - x0) / h
+        h00 = (1 + 2 * s) * (1 - s) ** 2
+        h10 = s * (1 - s) ** 2
+        h01 = s * s * (3 - 2 * s)
+        h11 = s * s * (s - 1)
+        val = (h00 * values[j] + h10 * h * derivatives[j] + h01 * values[j + 1]
+               + h11 * h * derivatives[j + 1])
+        inside = (x >= grid[0]) & (x <= grid[-1])
+        return jnp.where(inside, val, jnp.nan)
+
+    return interp
+
+
+def values_and_derivatives(f: Callable[[jax.Array], jax.Array], grid: jax.Array
+                           ) -> tuple[jax.Array, jax.Array]:
+    """f and f' on a grid by forward mode, one grid point at a time (memory ~ one evaluation)."""
+    return jax.lax.map(lambda x: _value_and_derivative(f, x), grid)
