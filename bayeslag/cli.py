@@ -237,9 +237,38 @@ def _read(path: str, args: argparse.Namespace):
 
 
 def cmd_events(args: argparse.Namespace) -> int:
-    from bayeslag.events import summarize
+    from bayeslag.events import read_dl3_runs, select_on_region, select_time, summarize
 
-    summary = summarize(_read(args.path, args))
+    paths = args.path
+    if len(paths) > 1:
+        events = read_dl3_runs(paths)
+    else:
+        events = _read(paths[0], args)
+    if args.on_region is not None:
+        events, _ = select_on_region(events, args.on_region)
+    if args.t_start is not None or args.t_stop is not None:
+        t = events.time
+        events, _ = select_time(events, t.min() if args.t_start is None else args.t_start,
+                                t.max() if args.t_stop is None else args.t_stop)
+    summary = summarize(events)
+    if args.light_curve:
+        from bayeslag.plots import plot_light_curve
+
+        hess = "hess" in " ".join(paths).lower()
+        written = plot_light_curve(
+            events, args.bin_width, args.light_curve,
+            title=f"{summary['source'] or Path(paths[0]).name}: {summary['num_events']} events",
+            attribution=("This work made use of data from the H.E.S.S. DL3 public test data "
+                         "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).") if hess
+            else "")
+        summary["light_curve"] = [str(w) for w in written]
+        from bayeslag.provenance import write_provenance
+
+        lc = Path(args.light_curve)
+        write_provenance(lc.with_name(lc.stem + ".provenance.json"),
+                         config={"paths": paths, "on_region_deg": args.on_region,
+                                 "bin_width_s": args.bin_width, "t_start": args.t_start,
+                                 "t_stop": args.t_stop})
     if args.json:
         _print_json(summary)
         return 0
@@ -309,6 +338,35 @@ def cmd_limits(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_coverage(args: argparse.Namespace) -> int:
+    from bayeslag.provenance import provenance
+    from bayeslag.validation import coverage_and_bias
+
+    sources = [x for v in args.source for x in v.split(",") if x]
+    models = [x for v in (args.analysis_model or [args.model]) for x in v.split(",") if x]
+    result = coverage_and_bias(sources, args.model, args.lag, boost=args.boost,
+                               num_realizations=args.realizations, seed=args.seed,
+                               analysis_models=models)
+    result["provenance"] = provenance(config={k: v for k, v in vars(args).items()
+                                              if not k.startswith("_")})
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        _print_json(result)
+        return 0
+    rows = [[r["data"], r["analysis_model"], f"{r['coverage']:.3f}",
+             f"[{r['coverage_ci95'][0]:.3f}, {r['coverage_ci95'][1]:.3f}]",
+             str(r["num_unbounded"]), f"{r['lambda_min_mean']:.4g} ± {r['lambda_min_sem']:.2g}",
+             f"{r['lambda_min_median']:.4g}"] for r in result["results"]]
+    print(f"λ_true = {args.lag:g} ({args.model}), boost {args.boost:g}, "
+          f"{args.realizations} realisations, seed {args.seed}")
+    print(_table(rows, ["data", "analysed with", "coverage", "95% CI", "unbounded",
+                        "mean λ_min", "median λ_min"]))
+    return 0
+
+
 # ----------------------------------------------------------------------------------------------
 # parser
 
@@ -369,8 +427,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     commands["simulate"] = cmd_simulate
 
-    p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV)")
-    p.add_argument("path")
+    p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV); several "
+                       "DL3 runs are concatenated")
+    p.add_argument("path", nargs="+")
+    p.add_argument("--on-region", type=float, default=None, metavar="DEG",
+                   help="keep events within DEG of the source position (DL3 RA_OBJ/DEC_OBJ)")
+    p.add_argument("--t-start", type=float, default=None, help="time window start [s]")
+    p.add_argument("--t-stop", type=float, default=None, help="time window stop [s]")
+    p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
+    p.add_argument("--bin-width", type=float, default=300.0, help="light-curve bin [s]")
     p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")
@@ -391,6 +456,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_cosmology(p)
     commands["limits"] = cmd_limits
+
+    p = sub.add_parser("coverage", help="coverage of the 3.84 interval and bias of λ_min "
+                       "over simulated realisations")
+    p.add_argument("--source", action="append", required=True,
+                   help="source card(s); several (or a comma list) also give the combination")
+    p.add_argument("--model", default="JP", help="card used to inject the lag")
+    p.add_argument("--analysis-model", action="append",
+                   help="card(s) used in the analysis (default: --model)")
+    p.add_argument("--lag", type=float, default=0.0, help="injected λ [s/TeV^I]")
+    p.add_argument("--boost", type=float, default=1.0)
+    p.add_argument("--realizations", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write the result as JSON (with provenance)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    commands["coverage"] = cmd_coverage
 
     parser.set_defaults(_commands=commands)
     return parser

@@ -70,3 +70,25 @@ def plot_kappa(path: str | Path, models: Sequence[str] = PAPER_MODELS,
     ax.set_title(f"H0 = {cosmo.H0:g} km/s/Mpc, Ωm = {cosmo.Om0:g}, ΩΛ = {cosmo.Ode0:g}",
                  fontsize=9)
     return save_figure(fig, path)
+
+
+def plot_light_curve(events, bin_width_s: float, path: str | Path, *, title: str = "",
+                     attribution: str = "") -> list[Path]:
+    """Counts per bin of an event list against time (minutes from the first event), with
+    Poisson error bars; empty bins between runs are left out."""
+    from bayeslag.events import light_curve
+
+    edges, counts = light_curve(events, bin_width_s)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    keep = counts > 0
+    t0 = edges[0]
+    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    ax.errorbar((centres[keep] - t0) / 60.0, counts[keep] / bin_width_s * 60.0,
+                yerr=np.sqrt(counts[keep]) / bin_width_s * 60.0, fmt="o", ms=3, lw=0.8)
+    ax.set_xlabel("time since first event [min]")
+    ax.set_ylabel(f"events per minute ({bin_width_s:g} s bins)")
+    if title:
+        ax.set_title(title, fontsize=9)
+    if attribution:
+        fig.text(0.01, -0.02, attribution, fontsize=6, color="0.4")
+    return save_figure(fig, path)

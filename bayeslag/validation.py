@@ -1,0 +1,74 @@
+"""Frequentist validation studies: interval coverage and bias of λ_min over realisations.
+
+The 3.84 rule of the paper (sec. III.B) gives 95 % coverage only asymptotically (Wilks); at low
+counts, with a non-Gaussian profile, coverage can differ. These functions measure it on
+simulated data sets instead of assuming it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from bayeslag.frequentist import study_limits
+from bayeslag.likelihood import batch_event_data
+from bayeslag.simulate import simulate
+
+__all__ = ["coverage_and_bias"]
+
+
+def _binomial_interval(k: int, n: int) -> list[float]:
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    return [float(ci.low), float(ci.high)]
+
+
+def coverage_and_bias(sources: Sequence[str], model: str, lam_true: float, *, boost: float,
+                      num_realizations: int, seed: int, analysis_models: Sequence[str] | None
+                      = None, chunk_size: int = 50) -> dict[str, Any]:
+    """Simulate ``num_realizations`` data sets per source with λ = ``lam_true`` under ``model``
+    and analyse them with each card of ``analysis_models`` (default: ``model``).
+
+    Returns, per source (and combined when several sources are given) and per analysis card:
+    the coverage of [λ_lim,low, λ_lim,high] for ``lam_true`` with its exact (Clopper–Pearson)
+    95 % interval, the fraction of unbounded intervals (counted as covering when the open side
+    contains λ_true), and the mean, standard error, median and spread of λ_min.
+    """
+    analysis_models = list(analysis_models or [model])
+    batches = {}
+    for i, s in enumerate(sources):
+        batch = simulate(seed * 1000 + i, s, model, lam_true, boost=boost,
+                         num_realizations=num_realizations)
+        batches[s] = batch_event_data(batch)
+    res = study_limits(batches, analysis_models, combine=len(sources) > 1,
+                       chunk_size=chunk_size)
+    out: dict[str, Any] = {"sources": list(sources), "model_injected": model,
+                           "lambda_true": lam_true, "boost": boost,
+                           "num_realizations": num_realizations, "seed": seed, "results": []}
+    groups = [(s, res.per_source[s]) for s in sources]
+    if res.combined:
+        groups.append(("combined", res.combined))
+    for name, per_model in groups:
+        for m in analysis_models:
+            r = per_model[m]
+            low, high, lmin = r["lambda_lim_low"], r["lambda_lim_high"], r["lambda_min"]
+            unbounded = np.isnan(low) | np.isnan(high)
+            covers = (np.where(np.isnan(low), -np.inf, low) <= lam_true) & \
+                     (np.where(np.isnan(high), np.inf, high) >= lam_true)
+            k, n = int(covers.sum()), int(covers.size)
+            finite = np.isfinite(lmin)
+            q16, q50, q84 = np.percentile(lmin[finite], [16, 50, 84])
+            out["results"].append({
+                "data": name, "analysis_model": m,
+                "coverage": k / n, "coverage_ci95": _binomial_interval(k, n),
+                "num_covering": k, "num_unbounded": int(unbounded.sum()),
+                "lambda_min_mean": float(np.mean(lmin[finite])),
+                "lambda_min_sem": float(np.std(lmin[finite], ddof=1) / np.sqrt(finite.sum())),
+                "lambda_min_median": float(q50), "lambda_min_q16": float(q16),
+                "lambda_min_q84": float(q84),
+                "bias": float(np.mean(lmin[finite]) - lam_true),
+                "median_interval_half_width": float(np.nanmedian(0.5 * (high - low))),
+            })
+    return out
