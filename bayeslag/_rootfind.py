@@ -86,9 +86,12 @@ def _root_bracketed(f, target, lo, hi, iterations, xtol=1e-12):
         x_new = jnp.where(r == 0, x, x_new)
         return k + 1, lo2, hi2, f_lo2, x_new, x_new - x
 
+    f_hi = f(hi) - target
     x0 = 0.5 * (lo + hi)
     state = (0, lo, hi, f_lo, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0))
-    return jax.lax.while_loop(cond, body, state)[4]
+    root = jax.lax.while_loop(cond, body, state)[4]
+    # no sign change in the bracket: there is no crossing to report
+    return jnp.where(jnp.sign(f_lo) == jnp.sign(f_hi), jnp.nan, root)
 
 
 def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: float = 3.84,
@@ -114,18 +117,19 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     x_min = jnp.where(better_grid, grid[i], x_min)
     f_min = jnp.minimum(values[i], f_min_val)
     target = f_min + delta
-    idx = jnp.arange(n)
     above = values >= target
-
-    right = above & (idx > i)
+    # Brackets start at the refined minimum, not at the best grid point: when the interval is
+    # narrower than the grid spacing, that grid point may itself lie above the target.
+    right = above & (grid > x_min)
     j_r = jnp.where(jnp.any(right), jnp.argmax(right), n - 1)
-    x_high = _root_bracketed(f, target, jnp.maximum(grid[j_r - 1], x_min), grid[j_r],
-                             newton_iterations)
+    x_high = _root_bracketed(f, target, jnp.maximum(grid[jnp.maximum(j_r - 1, 0)], x_min),
+                             grid[j_r], newton_iterations)
     x_high = jnp.where(jnp.any(right), x_high, jnp.nan)
 
-    left = above & (idx < i)
+    left = above & (grid < x_min)
     j_l = jnp.where(jnp.any(left), n - 1 - jnp.argmax(left[::-1]), 0)
-    x_low = _root_bracketed(f, target, grid[j_l], jnp.minimum(grid[j_l + 1], x_min),
+    x_low = _root_bracketed(f, target, grid[j_l],
+                            jnp.minimum(grid[jnp.minimum(j_l + 1, n - 1)], x_min),
                             newton_iterations)
     x_low = jnp.where(jnp.any(left), x_low, jnp.nan)
     return ProfileResult(x_min=x_min, f_min=f_min, x_low=x_low, x_high=x_high, curvature=curv,

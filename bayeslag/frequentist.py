@@ -128,6 +128,11 @@ def lambda_grid(sources: Sequence[SourceCard | SourceModel], kappas: Sequence[fl
     return _sinh_grid(min(widths), num, concentration)
 
 
+# One compiled function per (data shapes, source structure, order): repeated calls reuse it.
+_source_profile_jit = jax.jit(source_profile, static_argnums=(2,))
+_combined_profile_jit = jax.jit(combined_profile, static_argnums=(3,))
+
+
 # ----------------------------------------------------------------------------------------------
 # the public front door
 
@@ -235,15 +240,13 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
     if len(datasets) == 1:
         grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
-        res_mu = jax.jit(source_profile, static_argnums=(2,))(datas[0], models[0], card.order,
-                                                              grid)
+        res_mu = _source_profile_jit(datas[0], models[0], card.order, grid)
         res = lambda_result(res_mu, kappas[0])
         if kappas[0] == 0.0:
             raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
     else:
         grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
-        res = jax.jit(combined_profile, static_argnums=(3,))(datas, models, kappas, card.order,
-                                                              grid)
+        res = _combined_profile_jit(datas, models, kappas, card.order, grid)
     return _limits_record(res, card, names, num_events, kappas, cosmo.H0)
 
 
@@ -377,3 +380,39 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
     return StudyLimits(sources=tuple(batches), models=tuple(c.name for c in cards),
                        kappa=kappa, per_source=per_source, combined=combined, order=order,
                        H0=cosmo.H0)
+
+
+def study_summary(study: StudyLimits) -> list[dict[str, Any]]:
+    """Medians and 68 % bands over realisations (what the paper's Figs. 2 and 3 plot).
+
+    One row per (data = source name or "combined", card): λ_min, both limits and the lower
+    limits on Λ for each sign [GeV and E_P], as the median and the 16th/84th percentiles over
+    realisations, and the fraction of realisations whose limit is unbounded.
+    """
+    rows = []
+    groups = [(s, study.per_source[s]) for s in study.sources]
+    if study.combined:
+        groups.append(("combined", study.combined))
+    for data, per_model in groups:
+        for m in study.models:
+            r = per_model[m]
+            row: dict[str, Any] = {"data": data, "model": m,
+                                   "num_realizations": int(r["lambda_min"].size)}
+            high, low = r["lambda_lim_high"], r["lambda_lim_low"]
+            sub = np.where(high > 0, np.asarray(scale_from_lambda(
+                np.where(high > 0, high, 1.0), study.order, study.H0)), np.nan)
+            sup = np.where(low < 0, np.asarray(scale_from_lambda(
+                np.where(low < 0, low, -1.0), study.order, study.H0)), np.nan)
+            for key, values in (("lambda_min", r["lambda_min"]), ("lambda_lim_low", low),
+                                ("lambda_lim_high", high), ("Lambda_subluminal_GeV", sub),
+                                ("Lambda_superluminal_GeV", sup)):
+                finite = values[np.isfinite(values)]
+                q = np.percentile(finite, [16, 50, 84]) if finite.size else [np.nan] * 3
+                row[f"{key}_q16"], row[f"{key}_median"], row[f"{key}_q84"] = map(float, q)
+                row[f"{key}_unbounded_fraction"] = float(1 - finite.size / values.size)
+            for side in ("subluminal", "superluminal"):
+                for q in ("q16", "median", "q84"):
+                    row[f"Lambda_{side}_EP_{q}"] = row[f"Lambda_{side}_GeV_{q}"] / \
+                        PLANCK_ENERGY_GEV
+            rows.append(row)
+    return rows
