@@ -129,6 +129,7 @@ def lambda_grid(sources: Sequence[SourceCard | SourceModel], kappas: Sequence[fl
 
 
 # One compiled function per (data shapes, source structure, order): repeated calls reuse it.
+_kappa_jit = jax.jit(kappa_star, static_argnames=("card", "num_nodes"))
 _source_profile_jit = jax.jit(source_profile, static_argnums=(2,))
 _combined_profile_jit = jax.jit(combined_profile, static_argnums=(3,))
 
@@ -234,7 +235,8 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     names = [c.name for c in cards]
     if len(set(names)) != len(names):
         raise ValueError(f"each source may appear once in a combination, got {names}")
-    kappas = [float(kappa_star(c.redshift, card, params, cosmo)) for c in cards]
+    theta = None if params is None else card.parameter_vector(params)
+    kappas = [float(_kappa_jit(c.redshift, card, theta, cosmo)) for c in cards]
     models = [c.model() for c in cards]
     datas = [d for d, _ in datasets]
     num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
