@@ -514,3 +514,17 @@ def test_profile_search_vmaps_over_profiles():
         for a, b in zip(batched, single, strict=True):
             assert float(a[k]) == pytest.approx(float(b), rel=1e-13, abs=1e-13)
         assert float(batched.x_low[k]) == pytest.approx(c - 0.5 * math.sqrt(DELTA), abs=1e-11)
+
+
+def test_lag_limits_does_not_retrace_for_same_shaped_data():
+    """A refit of same-shaped data reuses the compiled profile (DESIGN.md speed habit)."""
+    from bayeslag import frequentist
+    from bayeslag.simulate import simulate
+
+    batch = simulate(11, "grb090510_lat", "JP", 0.0, num_realizations=2)
+    datas = [lk.EventData(*(jnp.asarray(x[i]) for x in (batch.time, batch.energy, batch.mask)))
+             for i in range(2)]
+    frequentist.lag_limits([(datas[0], "grb090510_lat")], "JP")
+    size = frequentist._source_profile_jit._cache_size()
+    frequentist.lag_limits([(datas[1], "grb090510_lat")], "SpaM")
+    assert frequentist._source_profile_jit._cache_size() == size
