@@ -370,14 +370,19 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
         if len(set(nums.values())) != 1:
             raise ValueError(f"combining needs equal realisation counts per source, got {nums}")
         names = list(batches)
+        src_grids = [grids[n] for n in names]
+        # κ and the λ grid are arguments, not constants: one compilation serves every card
+        fn = jax.jit(jax.vmap(
+            lambda vs, ds, k, g: _search_interpolated(src_grids, vs, ds,
+                                                      [k[i] for i in range(len(names))], g),
+            in_axes=(0, 0, None, None)))
+        vals = tuple(values[n] for n in names)
+        ders = tuple(derivs[n] for n in names)
         for c in cards:
             ks = tuple(kappa[c.name][s] for s in names)
             lam_grid = lambda_grid([src_cards[s] for s in names], ks, order, num=num_grid,
                                    span=span, concentration=concentration)
-            fn = jax.jit(jax.vmap(
-                lambda vs, ds, k=ks, g=lam_grid: _search_interpolated(
-                    [grids[n] for n in names], vs, ds, k, g)))
-            res = fn(tuple(values[n] for n in names), tuple(derivs[n] for n in names))
+            res = fn(vals, ders, jnp.asarray(ks), lam_grid)
             combined[c.name] = _as_numpy(res)
     return StudyLimits(sources=tuple(batches), models=tuple(c.name for c in cards),
                        kappa=kappa, per_source=per_source, combined=combined, order=order,
