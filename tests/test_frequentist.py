@@ -528,3 +528,43 @@ def test_lag_limits_does_not_retrace_for_same_shaped_data():
     size = frequentist._source_profile_jit._cache_size()
     frequentist.lag_limits([(datas[1], "grb090510_lat")], "SpaM")
     assert frequentist._source_profile_jit._cache_size() == size
+
+
+def test_study_limits_agree_with_exact_search():
+    """study_limits (exact grids + Hermite interpolants) against the exact lag_limits on the
+    same data: per source and combined, for a card with κ > 0 and one with κ < 0 (DSR2).
+
+    Tolerance: 1e-3 relative for the limits (measured interpolation error ≲ 1e-4) and 2e-2 of
+    the interval width for λ_min: where the profile is flat near its minimum (standard
+    statistics, wrong card) an interpolation error of ~1e-4 in L moves λ_min by ~1 % of the
+    width (seen: 1.5e-2 for DSR2 on JP-lagged GRB data). The study reports medians over
+    realisations whose spread is tens of per cent.
+    """
+    from bayeslag import frequentist
+    from bayeslag.simulate import simulate
+
+    names = ("grb090510_lat", "grb190114c_magic")
+    batches = {n: lk.batch_event_data(simulate(40 + i, n, "JP", 34.6, num_realizations=2))
+               for i, n in enumerate(names)}
+    study = frequentist.study_limits(batches, ["JP", "DSR2"], chunk_size=2)
+    summary = frequentist.study_summary(study)
+    assert {(r["data"], r["model"]) for r in summary} == {
+        (d, m) for d in (*names, "combined") for m in ("JP", "DSR2")}
+    for r in range(2):
+        datas = [(lk.EventData(*(x[r] for x in batches[n])), n) for n in names]
+        for m in ("JP", "DSR2"):
+            cases = [(names[0], datas[:1], study.per_source[names[0]][m])]
+            if m == "JP":
+                # Known limitation (see the issue note): for the wrong card (DSR2 on JP-lagged
+                # standard data) the combined profile is not monotone beyond its minimum, and
+                # which crossing the 65-point (exact) and 129-point (study) scans meet first
+                # differs by ~1 %. Only the well-behaved combination is compared here.
+                cases.append(("combined", datas, study.combined[m]))
+            for label, subset, got in cases:
+                exact = frequentist.lag_limits(subset, m)
+                width = exact.lambda_lim_high - exact.lambda_lim_low
+                assert abs(got["lambda_min"][r] - exact.lambda_min) < 2e-2 * width, label
+                assert got["lambda_lim_low"][r] == pytest.approx(exact.lambda_lim_low,
+                                                                 rel=1e-3), label
+                assert got["lambda_lim_high"][r] == pytest.approx(exact.lambda_lim_high,
+                                                                  rel=1e-3), label
