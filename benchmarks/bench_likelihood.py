@@ -336,54 +336,32 @@ def _study_breakdown(datas: dict, models: list[str], chunk_size: int, num: int) 
                              for m in models}
         run_single += tr.wall
     names = list(datas)
-    combined = {}
-    comp_comb, run_comb, comp_cards = 0.0, 0.0, {}
-    for c_ in cards:
-        ks = tuple(kappa[c_.name][s] for s in names)
-        lam_grid = fq.lambda_grid([src_cards[s] for s in names], ks, ORDER, num=num_grid,
-                                  concentration=conc)
-        fn = jax.jit(jax.vmap(lambda vs, ds, k=ks, g=lam_grid: fq._search_interpolated(
-            [grids[n] for n in names], vs, ds, k, g)))
-        args = (tuple(values[n] for n in names), tuple(derivs[n] for n in names))
-        with Timer() as tc:
-            c = fn.lower(*args).compile()
-        with Timer() as tr:
-            combined[c_.name] = fq._as_numpy(jax.block_until_ready(c(*args)))
-        comp_comb += tc.wall
-        run_comb += tr.wall
-        comp_cards[c_.name] = round(tc.wall, 3)
-    # suggestion, measured: κ_S and the λ grid as traced arguments, one compilation for all cards
-    def search(vs, ds, ks, lam_grid):
-        return fq._search_interpolated([grids[n] for n in names], vs, ds, ks, lam_grid)
-
-    traced = jax.jit(jax.vmap(search, in_axes=(0, 0, None, None)))
-    ks_all = {c_.name: tuple(jnp.float64(kappa[c_.name][s]) for s in names) for c_ in cards}
+    # as study_limits does it: κ_S and the λ grid are arguments, one compilation for all cards
+    src_grids = [grids[n] for n in names]
+    comb = jax.jit(jax.vmap(
+        lambda vs, ds, k, g: fq._search_interpolated(src_grids, vs, ds,
+                                                     [k[i] for i in range(len(names))], g),
+        in_axes=(0, 0, None, None)))
+    args = (tuple(values[n] for n in names), tuple(derivs[n] for n in names))
+    ks_all = {c_.name: jnp.asarray([kappa[c_.name][s] for s in names]) for c_ in cards}
     lg_all = {c_.name: fq.lambda_grid([src_cards[s] for s in names],
                                       [kappa[c_.name][s] for s in names], ORDER, num=num_grid,
                                       concentration=conc) for c_ in cards}
-    first_card = cards[0].name
     with Timer() as tc:
-        c_traced = traced.lower(*args, ks_all[first_card], lg_all[first_card]).compile()
-    worst_traced = 0.0
+        c_comb = comb.lower(*args, ks_all[cards[0].name], lg_all[cards[0].name]).compile()
+    comp_comb = tc.wall
+    combined = {}
     with Timer() as tr:
         for c_ in cards:
-            r = jax.block_until_ready(c_traced(*args, ks_all[c_.name], lg_all[c_.name]))
-            for k, a in (("lambda_min", r.x_min), ("lambda_lim_low", r.x_low),
-                         ("lambda_lim_high", r.x_high)):
-                ref = combined[c_.name][k]
-                worst_traced = max(worst_traced, float(np.nanmax(np.abs(np.asarray(a) - ref))))
-    stages["suggestion_combined_one_compilation"] = {
-        "compile_s": round(tc.wall, 3), "run_six_cards_s": round(tr.wall, 3),
-        "max_abs_difference_to_per_card_compilations": worst_traced}
-    print(f"    (suggestion) combined search with κ and λ grid traced: one compilation "
-          f"{tc.wall:.2f} s for all six cards, run {tr.wall:.2f} s, max |Δ| {worst_traced:.1e}")
+            combined[c_.name] = fq._as_numpy(jax.block_until_ready(
+                c_comb(*args, ks_all[c_.name], lg_all[c_.name])))
+    run_comb = tr.wall
     stages["hermite_searches"] = {
         "single_source_compile_s": round(comp_single, 3),
         "single_source_run_s": round(run_single, 3),
-        "combined_compile_s": round(comp_comb, 3), "combined_run_s": round(run_comb, 3),
-        "combined_compile_s_per_card": comp_cards}
+        "combined_compile_s": round(comp_comb, 3), "combined_run_s": round(run_comb, 3)}
     print(f"    stage 2 Hermite searches: compile single {comp_single:.2f} s + combined "
-          f"{comp_comb:.2f} s (one compilation per card: {comp_cards}), run "
+          f"{comp_comb:.2f} s (one compilation for the six cards), run "
           f"{run_single + run_comb:.2f} s")
     return {"stages": stages, "per_source": per_source, "combined": combined}
 
@@ -427,10 +405,12 @@ def part_b(seed: int, num: int, num_numpy: int, chunk_size: int) -> dict:
     run_total = sum(stages[k]["run"]["wall_s"] for k in source_stages)
     run_total += (stages["hermite_searches"]["single_source_run_s"]
                   + stages["hermite_searches"]["combined_run_s"])
-    same = max(float(np.nanmax(np.abs(bd["per_source"][s][m][k]
-                                      - study.per_source[s][m][k])))
-               for s in names for m in MODELS
-               for k in ("lambda_min", "lambda_lim_low", "lambda_lim_high"))
+    keys = ("lambda_min", "lambda_lim_low", "lambda_lim_high")
+    same = max(max(float(np.nanmax(np.abs(bd["per_source"][s][m][k]
+                                          - study.per_source[s][m][k])))
+                   for s in names for m in MODELS for k in keys),
+               max(float(np.nanmax(np.abs(bd["combined"][m][k] - study.combined[m][k])))
+                   for m in MODELS for k in keys))
     out["bayeslag_breakdown"] = {"stages": stages, "compile_s": round(compile_total, 3),
                                  "run_s": round(run_total, 3), "wall_s": round(tm.wall, 3),
                                  "max_abs_difference_to_study_limits": same}
