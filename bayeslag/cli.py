@@ -472,6 +472,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     commands["coverage"] = cmd_coverage
 
+    p = sub.add_parser("fit", help="NUTS posterior of λ (and of card/nuisance parameters) "
+                       "for one source or several combined")
+    from bayeslag.inference import add_fit_arguments, cmd_fit
+
+    add_fit_arguments(p)
+    commands["fit"] = cmd_fit
+
     parser.set_defaults(_commands=commands)
     return parser
 
