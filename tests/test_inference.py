@@ -289,3 +289,25 @@ def test_cmd_fit_bad_input(tmp_path):
     args.source = [GRB, MKN]
     with pytest.raises(CLIError, match="come in pairs"):
         cmd_fit(args)
+
+
+def test_fit_is_a_cli_command(tmp_path, capsys):
+    """``bayeslag fit`` is registered in the CLI; bad input exits 2 with a message that names
+    the problem (unknown card, malformed --lambda-prior), and nothing is written."""
+    from bayeslag.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["fit", "--help"])
+    assert info.value.code == 0
+    assert "--lambda-prior" in capsys.readouterr().out
+    batch = simulate(31, GRB, "JP", 0.0)
+    path = write_events(batch.event_list(0), tmp_path / "grb.csv")
+    base = ["fit", "--events", str(path), "--source", GRB, "--no-progress",
+            "--num-warmup", "10", "--num-samples", "10", "--num-chains", "1"]
+    assert main([*base, "--model", "NoSuchCard", "--out", str(tmp_path / "a")]) == 2
+    assert "NoSuchCard" in capsys.readouterr().err
+    assert main([*base, "--model", "JP", "--lambda-prior", "uniform:5",
+                 "--out", str(tmp_path / "b")]) == 2
+    assert "--lambda-prior" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "posterior.nc").exists()
+    assert not (tmp_path / "b" / "posterior.nc").exists()
