@@ -479,6 +479,20 @@ def build_parser() -> argparse.ArgumentParser:
     add_fit_arguments(p)
     commands["fit"] = cmd_fit
 
+    p = sub.add_parser("compare", help="evidences and Bayes factors between cards "
+                       "(nested sampling, bridge sampling, quadrature) with a report")
+    from bayeslag.compare import add_compare_arguments, cmd_compare
+
+    add_compare_arguments(p)
+    commands["compare"] = cmd_compare
+
+    p = sub.add_parser("reproduce", help="the paper's study end to end: Figs. 1-4, tables "
+                       "and a report, frequentist and Bayesian (--quick: minutes)")
+    from bayeslag.reproduce import add_reproduce_arguments, cmd_reproduce
+
+    add_reproduce_arguments(p)
+    commands["reproduce"] = cmd_reproduce
+
     parser.set_defaults(_commands=commands)
     return parser
 

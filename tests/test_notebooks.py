@@ -22,7 +22,7 @@ def _sources(nb):
     return [(c.cell_type, c.source.strip()) for c in nb.cells]
 
 
-@pytest.mark.parametrize("name", ["posterior"])
+@pytest.mark.parametrize("name", ["posterior", "compare"])
 def test_notebook_is_paired(name):
     import nbformat
 
@@ -33,7 +33,7 @@ def test_notebook_is_paired(name):
         f"`jupytext --to ipynb notebooks/{name}.py -o notebooks/{name}.ipynb`")
 
 
-@pytest.mark.parametrize("name", ["posterior"])
+@pytest.mark.parametrize("name", ["posterior", "compare"])
 def test_notebook_executes(name, tmp_path, monkeypatch):
     from nbclient import NotebookClient
 
@@ -47,7 +47,12 @@ def test_notebook_executes(name, tmp_path, monkeypatch):
     assert not errors
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
                    for o in c.get("outputs", []) if o.get("output_type") == "stream")
-    assert "lambda_upper95_subluminal" in text and "wrote" in text
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if "image/png" in o.get("data", {})]
-    assert len(images) >= 6  # two posterior figures and four dashboard PNGs
+    assert "wrote" in text
+    if name == "posterior":
+        assert "lambda_upper95_subluminal" in text
+        assert len(images) >= 6  # two posterior figures and four dashboard PNGs
+    else:
+        assert "ln B(JP vs DSR2)" in text and "ln Z" in text
+        assert len(images) >= 2  # the ln B plot and the λ posteriors

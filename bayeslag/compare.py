@@ -1,0 +1,722 @@
+"""Model comparison: evidences and Bayes factors between lag-redshift cards (``bayeslag compare``).
+
+For one data set (one source or several combined) and a list of cards — the first is the
+reference — :func:`compare_models` computes ln Z of every card with each requested estimator of
+:mod:`bayeslag.evidence` (``quadrature``, ``bridge``, ``nested``), the ln B matrix, ln B per
+source (quadrature, for λ-only models), a prior-sensitivity table and the Savage–Dickey
+cross-check against the no-lag model. :func:`write_report` writes the Markdown/HTML report,
+the JSON and CSV tables and the plots; :func:`result_json` is the object ``--json`` prints.
+
+The prior
+---------
+Bayes factors between cards are only meaningful under one prior on the quantity the cards
+share: λ = 1/(H0 Λ^I) is defined without reference to κ_*, so one λ prior is one prior on the
+scale Λ for every card of the same order. Without ``--prior``/``--lambda-prior`` the comparison
+uses one uniform λ prior for all cards, symmetric, with the largest of the cards' default
+half-widths (:func:`bayeslag.numpyro_models.default_lambda_prior`), so that no card's likelihood
+is cut by it. Cards of different orders I cannot share a λ prior; a comparison across orders
+needs a ``loguniform-scale`` prior (on Λ, common to all orders) and is refused otherwise.
+
+Prior sensitivity
+-----------------
+Each comparison is repeated under alternative λ priors (by default: the configured prior ten
+times wider, and, unless it already is one, a log-uniform prior on |Λ| in
+[1e-3, 1e3] E_P with either sign), with the first estimator that applies (quadrature for λ-only
+models, else bridge sampling). The report states for every card whether the reading of
+ln B (:func:`bayeslag.evidence.jeffreys_reading`) changes between priors.
+
+The no-lag model
+----------------
+``nolag`` (any case) in the model list is the model λ = 0: its evidence is the likelihood at
+λ = 0, exactly (no estimator needed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bayeslag._config import require_x64
+from bayeslag._report import markdown_to_html
+from bayeslag.cards import DispersionCard, load
+from bayeslag.likelihood import EventData
+from bayeslag.physics import DEFAULT_COSMOLOGY, PLANCK_ENERGY_GEV, Cosmology
+from bayeslag.priors import Prior, PriorConfig, load_priors, parse_lambda_prior
+from bayeslag.sources import SourceCard
+
+__all__ = [
+    "METHODS",
+    "NO_LAG",
+    "Comparison",
+    "add_compare_arguments",
+    "cmd_compare",
+    "common_lambda_prior",
+    "compare_models",
+    "result_json",
+    "write_report",
+]
+
+METHODS = ("quadrature", "bridge", "nested")
+NO_LAG = "nolag"
+
+
+def _is_nolag(name: str) -> bool:
+    return str(name).strip().lower() in (NO_LAG, "no-lag", "none")
+
+
+@dataclass
+class Comparison:
+    """Everything :func:`write_report` shows.
+
+    Attributes
+    ----------
+    reference : str
+        The first model of the list; ln B are ``model`` vs ``reference``.
+    models : list of str
+    methods : list of str
+    sources : list of str
+    evidence : dict
+        ``{(model, method): EvidenceResult}`` for the combined data set.
+    per_source : dict
+        ``{source: {model: EvidenceResult}}`` (quadrature; λ-only models; only with several
+        sources).
+    sensitivity : list of dict
+        One row per (prior label, model): ``prior``, ``model``, ``method``, ``log_evidence``,
+        ``log_evidence_error``, ``log_bayes_factor_vs_reference``, ``reading``.
+    savage_dickey : dict
+        ``{model: {"log_bayes_factor_nolag_vs_model", "quadrature_value", ...}}`` where it
+        applies.
+    posteriors : dict
+        ``{model: (lam_nodes, density)}`` for the λ posterior plot (exact grid for λ-only
+        models, else a histogram of the NUTS draws).
+    config : dict
+    """
+
+    reference: str
+    models: list[str]
+    methods: list[str]
+    sources: list[str]
+    evidence: dict[tuple[str, str], Any]
+    per_source: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sensitivity: list[dict[str, Any]] = field(default_factory=list)
+    savage_dickey: dict[str, dict[str, Any]] = field(default_factory=dict)
+    posteriors: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def best_method(self, model: str) -> str:
+        """The estimator used for the ln B matrix: the first of quadrature, bridge, nested
+        computed for the model (``exact`` for the no-lag model)."""
+        for m in ("exact", *METHODS):
+            if (model, m) in self.evidence:
+                return m
+        raise KeyError(model)
+
+    def log_z(self, model: str, method: str | None = None) -> tuple[float, float]:
+        res = self.evidence[(model, method or self.best_method(model))]
+        return float(res.log_evidence), float(res.log_evidence_error)
+
+    def log_bayes_factor(self, a: str, b: str) -> tuple[float, float]:
+        """ln B_ab = ln Z_a − ln Z_b with the errors of the two (independent) estimates added
+        in quadrature, each from its best estimator."""
+        za, ea = self.log_z(a)
+        zb, eb = self.log_z(b)
+        return za - zb, math.hypot(ea, eb)
+
+
+# ----------------------------------------------------------------------------------------------
+# priors
+
+
+def common_lambda_prior(cards: Sequence[DispersionCard], sources: Sequence[SourceCard],
+                        cosmo: Cosmology = DEFAULT_COSMOLOGY) -> Prior:
+    """One uniform λ prior for all cards: ± the largest default half-width of the cards."""
+    from bayeslag.numpyro_models import default_lambda_prior
+
+    widths = []
+    for card in cards:
+        try:
+            widths.append(float(default_lambda_prior(card, sources, cosmo).params["high"]))
+        except ValueError:  # κ_* = 0 for every source under this card
+            continue
+    if not widths:
+        raise ValueError("κ_* = 0 for every source under every card: give a λ prior")
+    w = max(widths)
+    return Prior("uniform", {"low": -w, "high": w}, origin="compare default", key="lambda")
+
+
+def _wider(prior: Prior, factor: float = 10.0) -> Prior | None:
+    p = dict(prior.params)
+    if prior.kind == "uniform":
+        c, h = 0.5 * (p["low"] + p["high"]), 0.5 * (p["high"] - p["low"])
+        return Prior("uniform", {"low": c - factor * h, "high": c + factor * h},
+                     origin=f"{factor:g}x wider", key="lambda")
+    if prior.kind == "normal":
+        return Prior("normal", {"loc": p["loc"], "scale": factor * p["scale"]},
+                     origin=f"{factor:g}x wider", key="lambda")
+    if prior.kind == "loguniform_scale":
+        lo, hi = p["Lambda_min_GeV"], p["Lambda_max_GeV"]
+        return Prior("loguniform_scale", {"Lambda_min_GeV": lo / factor,
+                                          "Lambda_max_GeV": hi * factor},
+                     origin=f"{factor:g}x wider in Λ", key="lambda")
+    return None
+
+
+SCALE_PRIOR = Prior("loguniform_scale", {"Lambda_min_GeV": 1e-3 * PLANCK_ENERGY_GEV,
+                                         "Lambda_max_GeV": 1e3 * PLANCK_ENERGY_GEV},
+                    origin="Λ-based", key="lambda")
+
+
+def _alternative_priors(prior: Prior) -> list[tuple[str, Prior]]:
+    out = []
+    wide = _wider(prior)
+    if wide is not None:
+        out.append((f"{wide.describe()} (10x wider)", wide))
+    if prior.kind != "loguniform_scale":
+        out.append((f"{SCALE_PRIOR.describe()} (log-uniform |Λ| in [1e-3, 1e3] E_P)",
+                    SCALE_PRIOR))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the comparison
+
+
+def _evidence(model: Any, data: Any, method: str, *, seed: int, posterior: Any,
+              num_live: int) -> Any:
+    from bayeslag.evidence import log_evidence
+
+    kwargs: dict[str, Any] = {"rng_key": seed}
+    if method == "bridge":
+        kwargs["posterior"] = posterior
+    if method == "nested":
+        kwargs["num_live"] = num_live
+    return log_evidence(model, data, method=method, **kwargs)
+
+
+def _nolag_evidence(events: Sequence[EventData], sources: Sequence[SourceCard],
+                    cosmo: Cosmology) -> Any:
+    """ln Z of λ = 0: Σ_S ln L_S(0), exactly (the card is irrelevant: κ_* multiplies 0)."""
+    from bayeslag.evidence import no_lag_log_evidence
+    from bayeslag.numpyro_models import build_model
+
+    model = build_model("JP", list(sources), PriorConfig(), cosmo=cosmo)
+    return no_lag_log_evidence(model, model.data(list(events)))
+
+
+def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
+                   models: Sequence[str | DispersionCard], *,
+                   methods: Sequence[str] = METHODS, prior_file: str | Path | None = None,
+                   lambda_prior: str | Prior | None = None,
+                   alternative_priors: Sequence[tuple[str, Prior]] | None = None,
+                   seed: int = 0, num_warmup: int = 1000, num_samples: int = 1000,
+                   num_chains: int = 4, num_live: int = 500, per_source: bool = True,
+                   progress: bool = False, cosmo: Cosmology = DEFAULT_COSMOLOGY
+                   ) -> Comparison:
+    """Evidences of several cards for one data set, with the estimators asked for.
+
+    Parameters
+    ----------
+    events_sources : sequence of (EventData, SourceCard)
+    models : card names/paths/cards; ``"nolag"`` for λ = 0. The first is the reference.
+    methods : subset of ``("quadrature", "bridge", "nested")``. Quadrature needs a model with
+        one (or two) free parameters; where it does not apply it is skipped with a note.
+    prior_file, lambda_prior : as ``bayeslag fit``; default :func:`common_lambda_prior`.
+    alternative_priors : (label, Prior) pairs for the sensitivity table (default: 10× wider
+        and the Λ-based log-uniform prior).
+    seed : int
+        Seeds NUTS (bridge) and the nested sampler; the same seed gives the same numbers.
+    num_warmup, num_samples, num_chains : NUTS settings for bridge sampling.
+    num_live : live points of the nested sampler.
+    per_source : bool
+        Also ln Z per source by quadrature (λ-only models, several sources).
+    """
+    from bayeslag.evidence import jeffreys_reading, savage_dickey
+    from bayeslag.inference import grid_posterior, sample
+    from bayeslag.numpyro_models import build_model
+
+    require_x64()
+    methods = list(dict.fromkeys(methods))
+    bad = [m for m in methods if m not in METHODS]
+    if bad or not methods:
+        raise ValueError(f"--evidence: unknown method(s) {bad or methods}; choose from "
+                         f"{', '.join(METHODS)}")
+    names = [str(m.name if isinstance(m, DispersionCard) else m) for m in models]
+    if len(names) < 2:
+        raise ValueError("--models: give at least two models (the first is the reference)")
+    if len(set(n.lower() for n in names)) != len(names):
+        raise ValueError(f"--models: a model is listed twice: {names}")
+    cards = {n: (None if _is_nolag(n) else load(m)) for n, m in zip(names, models, strict=True)}
+    events = [d for d, _ in events_sources]
+    sources = [s for _, s in events_sources]
+    base = load_priors(prior_file) if prior_file else PriorConfig()
+    if lambda_prior is not None:
+        base = base.with_lambda(lambda_prior if isinstance(lambda_prior, Prior)
+                                else parse_lambda_prior(lambda_prior))
+    real_cards = [c for c in cards.values() if c is not None]
+    orders = {c.order for c in real_cards}
+    lam_prior = base.lam if base.lam is not None else common_lambda_prior(real_cards, sources,
+                                                                          cosmo)
+    if len(orders) > 1 and lam_prior.kind != "loguniform_scale":
+        raise ValueError(f"--models: cards of different orders {sorted(orders)} share no λ "
+                         "prior; use --lambda-prior loguniform-scale:LAMBDA_MIN_GEV:"
+                         "LAMBDA_MAX_GEV (a prior on Λ)")
+    priors = base.with_lambda(lam_prior)
+    config = {"models": names, "methods": methods, "sources": [s.name for s in sources],
+              "lambda_prior": lam_prior.to_dict(), "priors": priors.to_dict(),
+              "prior_file": None if prior_file is None else str(prior_file), "seed": seed,
+              "num_warmup": num_warmup, "num_samples": num_samples, "num_chains": num_chains,
+              "num_live": num_live, "H0": cosmo.H0, "Om0": cosmo.Om0}
+    result = Comparison(reference=names[0], models=names, methods=methods,
+                        sources=[s.name for s in sources], evidence={}, config=config)
+    notes: list[str] = []
+    timings: dict[str, float] = {}
+    built = {}
+    for name, card in cards.items():
+        if card is None:
+            result.evidence[(name, "exact")] = _nolag_evidence(events, sources, cosmo)
+            continue
+        model = build_model(card, sources, priors, cosmo=cosmo)
+        data = model.data(events)
+        built[name] = (model, data)
+        posterior = None
+        if "bridge" in methods or not model.is_lambda_only:
+            t0 = time.perf_counter()
+            posterior = sample(model, data, rng_key=seed, num_warmup=num_warmup,
+                               num_samples=num_samples, num_chains=num_chains,
+                               progress=progress, pointwise="source")
+            timings[f"{name}/nuts"] = time.perf_counter() - t0
+        for method in methods:
+            if method == "quadrature" and not _quadrature_applies(model):
+                notes.append(f"{name}: quadrature skipped ({_num_free(model)} free parameters)")
+                continue
+            t0 = time.perf_counter()
+            result.evidence[(name, method)] = _evidence(model, data, method, seed=seed,
+                                                        posterior=posterior, num_live=num_live)
+            timings[f"{name}/{method}"] = time.perf_counter() - t0
+        if model.is_lambda_only:
+            grid = grid_posterior(model, data)
+            dens = np.gradient(np.cumsum(grid.weight), grid.lam)
+            result.posteriors[name] = (grid.lam, dens)
+            if lam_prior.kind != "loguniform_scale":
+                try:
+                    row = {}
+                    if posterior is not None:  # the cheap cross-check: a KDE of the draws
+                        kde = savage_dickey(model, data, posterior, method="kde")
+                        row["log_bayes_factor_nolag_vs_model_kde"] = kde.log_bayes_factor
+                        row["error_kde"] = kde.error
+                    exact = savage_dickey(model, data, method="quadrature")
+                    row["log_bayes_factor_nolag_vs_model_quadrature"] = exact.log_bayes_factor
+                    row["log_posterior_density_at_0"] = exact.details[
+                        "log_posterior_density_at_0"]
+                    row["log_prior_density_at_0"] = exact.details["log_prior_density_at_0"]
+                except ValueError as exc:
+                    notes.append(f"{name}: Savage–Dickey not applicable ({exc})")
+                else:
+                    result.savage_dickey[name] = row
+        elif posterior is not None and "lam" in posterior.posterior:
+            draws = np.asarray(posterior.posterior["lam"]).ravel()
+            hist, edges = np.histogram(draws, bins=60, density=True)
+            result.posteriors[name] = (0.5 * (edges[1:] + edges[:-1]), hist)
+    # ln Z per source (quadrature, λ-only models)
+    if per_source and len(sources) > 1:
+        for ev, src in events_sources:
+            row = {}
+            for name, card in cards.items():
+                if card is None:
+                    row[name] = _nolag_evidence([ev], [src], cosmo)
+                    continue
+                model = build_model(card, [src], priors, cosmo=cosmo)
+                if not _quadrature_applies(model):
+                    continue
+                row[name] = _evidence(model, model.data([ev]), "quadrature", seed=seed,
+                                      posterior=None, num_live=num_live)
+            result.per_source[src.name] = row
+    # prior sensitivity
+    alts = list(alternative_priors) if alternative_priors is not None else \
+        _alternative_priors(lam_prior)
+    if len(orders) > 1:
+        alts = [(label, p) for label, p in alts if p.kind == "loguniform_scale"]
+    rows = []
+    for label, prior in [(f"{lam_prior.describe()} (configured)", lam_prior), *alts]:
+        zs = {}
+        for name, card in cards.items():
+            if card is None:
+                zs[name] = ("exact", result.evidence[(name, "exact")])
+                continue
+            if prior is lam_prior:
+                method = result.best_method(name)
+                zs[name] = (method, result.evidence[(name, method)])
+                continue
+            model = build_model(card, sources, priors.with_lambda(prior), cosmo=cosmo)
+            data = model.data(events)
+            if _quadrature_applies(model):
+                method, posterior = "quadrature", None
+            else:
+                method = "bridge"
+                posterior = sample(model, data, rng_key=seed, num_warmup=num_warmup,
+                                   num_samples=num_samples, num_chains=num_chains,
+                                   progress=progress, pointwise="source")
+            zs[name] = (method, _evidence(model, data, method, seed=seed, posterior=posterior,
+                                          num_live=num_live))
+        ref_z = zs[names[0]][1]
+        for name in names:
+            method, z = zs[name]
+            lnb = float(z.log_evidence) - float(ref_z.log_evidence)
+            err = math.hypot(float(z.log_evidence_error), float(ref_z.log_evidence_error))
+            rows.append({"prior": label, "model": name, "method": method,
+                         "log_evidence": float(z.log_evidence),
+                         "log_evidence_error": float(z.log_evidence_error),
+                         "log_bayes_factor_vs_reference": lnb,
+                         "log_bayes_factor_error": err,
+                         "reading": jeffreys_reading(-lnb, (names[0], name))
+                         if name != names[0] else ""})
+    result.sensitivity = rows
+    result.config["notes"] = notes
+    result.config["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
+    return result
+
+
+def _num_free(model: Any) -> int:
+    sites = [s for s in model.sites if not getattr(s, "fixed", False)]
+    return len(sites)
+
+
+def _quadrature_applies(model: Any) -> bool:
+    """Quadrature for models with one or two scalar sampled parameters (bayeslag.evidence)."""
+    return len(model.sites) <= 2 and all(s.size is None for s in model.sites)
+
+
+def _as_dict(obj: Any) -> dict[str, Any]:
+    if isinstance(obj, Mapping):
+        return {k: _plain(v) for k, v in obj.items()}
+    if hasattr(obj, "__dataclass_fields__"):
+        return {k: _plain(getattr(obj, k)) for k in obj.__dataclass_fields__}
+    return {"value": _plain(obj)}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.generic | np.ndarray):
+        return v.tolist()
+    if isinstance(v, Mapping):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+# ----------------------------------------------------------------------------------------------
+# outputs
+
+
+def result_json(result: Comparison) -> dict[str, Any]:
+    """The object ``bayeslag compare --json`` prints: ``{"reference", "results": [{"model",
+    "method", "log_evidence", "log_evidence_error", "log_bayes_factor_vs_reference"}, ...]}``
+    (ln B of each estimate against the reference card's estimate by the same method, or by its
+    best method where the reference lacks that method; the no-lag model has method
+    ``exact``)."""
+    ref = result.reference
+    rows = []
+    for name in result.models:
+        for method in ("exact", *result.methods):
+            res = result.evidence.get((name, method))
+            if res is None:
+                continue
+            ref_res = result.evidence.get((ref, method)) or \
+                result.evidence[(ref, result.best_method(ref))]
+            rows.append({"model": name, "method": method,
+                         "log_evidence": float(res.log_evidence),
+                         "log_evidence_error": float(res.log_evidence_error),
+                         "log_bayes_factor_vs_reference":
+                             float(res.log_evidence) - float(ref_res.log_evidence)})
+    return {"reference": ref, "results": rows}
+
+
+def _full_json(result: Comparison) -> dict[str, Any]:
+    from bayeslag.evidence import equivalent_significance, jeffreys_reading
+
+    out = result_json(result)
+    matrix = {}
+    for a in result.models:
+        matrix[a] = {}
+        for b in result.models:
+            lnb, err = result.log_bayes_factor(a, b)
+            matrix[a][b] = {"log_bayes_factor": lnb, "error": err}
+    readings = []
+    for name in result.models[1:]:
+        lnb, err = result.log_bayes_factor(result.reference, name)
+        sig = equivalent_significance(lnb)
+        readings.append({"favoured_vs": name, "log_bayes_factor_reference_vs_model": lnb,
+                         "error": err,
+                         "reading": jeffreys_reading(lnb, (result.reference, name)),
+                         "equivalent_significance_sigma": sig["sigma"],
+                         "significance_convention": sig["convention"]})
+    out.update({
+        "matrix_methods": {m: result.best_method(m) for m in result.models},
+        "log_bayes_factor_matrix": matrix, "readings": readings,
+        "per_source": {s: {m: {"log_evidence": float(r.log_evidence),
+                               "log_evidence_error": float(r.log_evidence_error),
+                               "method": r.method} for m, r in row.items()}
+                       for s, row in result.per_source.items()},
+        "prior_sensitivity": result.sensitivity,
+        "conclusion_changes_with_prior": _changes(result),
+        "savage_dickey": result.savage_dickey,
+        "details": {f"{m}/{meth}": _as_dict(getattr(r, "details", {}))
+                    for (m, meth), r in result.evidence.items()},
+        "config": result.config,
+    })
+    return out
+
+
+def _changes(result: Comparison) -> dict[str, bool]:
+    """Per model: does the Jeffreys reading of ln B vs the reference change between priors?"""
+    by_model: dict[str, set[str]] = {}
+    for row in result.sensitivity:
+        if row["model"] == result.reference:
+            continue
+        by_model.setdefault(row["model"], set()).add(row["reading"])
+    return {m: len(r) > 1 for m, r in by_model.items()}
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return str(x)
+        return f"{x:.{digits}f}" if abs(x) < 1e5 else f"{x:.4g}"
+    return str(x)
+
+
+def _markdown(result: Comparison, full: Mapping[str, Any], images: Mapping[str, str]) -> str:
+    ref = result.reference
+    lines = [f"# Model comparison: {', '.join(result.models)}", "",
+             f"Sources: {', '.join(result.sources)}. Reference model: **{ref}**. "
+             f"λ prior: {full['config']['lambda_prior']}.", "",
+             "## ln Z per estimator (combined data set)", "",
+             "| model | " + " | ".join(["exact", *result.methods]) + " |",
+             "|---|" + "---|" * (len(result.methods) + 1)]
+    for name in result.models:
+        cells = []
+        for method in ("exact", *result.methods):
+            r = result.evidence.get((name, method))
+            cells.append("" if r is None else
+                         f"{_fmt(float(r.log_evidence))} ± {_fmt(float(r.log_evidence_error))}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "## ln B matrix (row vs column; each model's first estimator of quadrature, "
+              "bridge, nested)", "", "| ln B | " + " | ".join(result.models) + " |",
+              "|---|" + "---|" * len(result.models)]
+    for a in result.models:
+        cells = [f"{_fmt(full['log_bayes_factor_matrix'][a][b]['log_bayes_factor'], 2)} ± "
+                 f"{_fmt(full['log_bayes_factor_matrix'][a][b]['error'], 2)}"
+                 for b in result.models]
+        lines.append(f"| {a} | " + " | ".join(cells) + " |")
+    lines += ["", "## Reading (Kass & Raftery 1995 scale; a convention, not a probability)", "",
+              "| comparison | ln B | reading | equivalent significance [σ] |", "|---|---|---|---|"]
+    for r in full["readings"]:
+        lines.append(f"| {ref} vs {r['favoured_vs']} | "
+                     f"{_fmt(r['log_bayes_factor_reference_vs_model'], 2)} ± "
+                     f"{_fmt(r['error'], 2)} | {r['reading']} | "
+                     f"{_fmt(r['equivalent_significance_sigma'], 2)} |")
+    if result.per_source:
+        lines += ["", "## ln B vs the reference per source (quadrature)", "",
+                  "| source | " + " | ".join(result.models[1:]) + " |",
+                  "|---|" + "---|" * (len(result.models) - 1)]
+        for src, row in result.per_source.items():
+            if ref not in row:
+                continue
+            cells = [_fmt(float(row[m].log_evidence) - float(row[ref].log_evidence), 2)
+                     if m in row else "" for m in result.models[1:]]
+            lines.append(f"| {src} | " + " | ".join(cells) + " |")
+    lines += ["", "## Prior sensitivity", "",
+              "| prior | model | method | ln Z | ln B vs reference | reading |",
+              "|---|---|---|---|---|---|"]
+    for row in result.sensitivity:
+        lines.append(f"| {row['prior']} | {row['model']} | {row['method']} | "
+                     f"{_fmt(row['log_evidence'])} ± {_fmt(row['log_evidence_error'])} | "
+                     f"{_fmt(row['log_bayes_factor_vs_reference'], 2)} | {row['reading']} |")
+    changed = [m for m, c in full["conclusion_changes_with_prior"].items() if c]
+    lines += ["", ("The reading changes with the prior for: " + ", ".join(changed) + "."
+                   if changed else "The reading does not change between these priors.")]
+    if result.savage_dickey:
+        lines += ["", "## Savage–Dickey cross-check (λ = 0 against λ ≠ 0)", "",
+                  "| model | " + " | ".join(sorted(next(iter(
+                      result.savage_dickey.values())).keys())) + " |"]
+        keys = sorted(next(iter(result.savage_dickey.values())).keys())
+        lines.append("|---|" + "---|" * len(keys))
+        for name, d in result.savage_dickey.items():
+            lines.append(f"| {name} | " + " | ".join(_fmt(d.get(k)) for k in keys) + " |")
+    notes = full["config"].get("notes") or []
+    if notes:
+        lines += ["", "Notes: " + "; ".join(notes) + "."]
+    lines += ["", "## Figures", ""]
+    for label, path in images.items():
+        lines.append(f"![{label}]({path})")
+    lines += ["", f"Configuration, versions and revision: `provenance.json`. Timings [s]: "
+              f"{json.dumps(full['config'].get('timings_s', {}))}", ""]
+    return "\n".join(lines)
+
+
+def _plots(result: Comparison, out: Path) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    images = {}
+    others = result.models[1:]
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    width = 0.8 / max(len(result.methods) + 1, 1)
+    for j, method in enumerate(("exact", *result.methods)):
+        xs, ys, es = [], [], []
+        for i, name in enumerate(others):
+            res = result.evidence.get((name, method))
+            ref = result.evidence.get((result.reference, method)) or result.evidence[
+                (result.reference, result.best_method(result.reference))]
+            if res is None:
+                continue
+            xs.append(i + (j - len(result.methods) / 2) * width)
+            ys.append(float(ref.log_evidence) - float(res.log_evidence))
+            es.append(math.hypot(float(ref.log_evidence_error), float(res.log_evidence_error)))
+        if xs:
+            ax.bar(xs, ys, width=width, yerr=es, label=method, capsize=2)
+    for level in (1.0, 3.0, 5.0):
+        ax.axhline(level, color="0.6", lw=0.7, ls="--")
+        ax.axhline(-level, color="0.6", lw=0.7, ls="--")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(range(len(others)), others)
+    ax.set_ylabel(f"ln B({result.reference} vs model)")
+    ax.set_title("Bayes factors (dashed: |ln B| = 1, 3, 5)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "log_bayes_factors.png", dpi=120)
+    plt.close(fig)
+    images["ln B of the reference against each model"] = "log_bayes_factors.png"
+    if result.posteriors:
+        fig, ax = plt.subplots(figsize=(6.5, 3.6))
+        for name, (x, y) in result.posteriors.items():
+            ax.plot(x, y, label=name)
+        ax.set_xlabel("λ [s TeV$^{-I}$]")
+        ax.set_ylabel("posterior density")
+        ax.set_title("Posterior of λ under each card")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "lambda_posteriors.png", dpi=120)
+        plt.close(fig)
+        images["posterior of λ under each card"] = "lambda_posteriors.png"
+    return images
+
+
+def write_report(result: Comparison, out_dir: str | Path,
+                 command: Sequence[str] | None = None) -> dict[str, Path]:
+    """Write ``report.md``, ``report.html``, ``comparison.json`` (everything),
+    ``evidence.json`` (the ``--json`` object), ``evidence.csv``, ``prior_sensitivity.csv``,
+    the plots and ``provenance.json`` into ``out_dir``."""
+    from bayeslag.provenance import provenance
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    full = _full_json(result)
+    images = _plots(result, out)
+    paths = {"comparison": out / "comparison.json", "evidence": out / "evidence.json",
+             "markdown": out / "report.md", "html": out / "report.html",
+             "evidence_csv": out / "evidence.csv", "sensitivity_csv": out / "prior_sensitivity.csv",
+             "provenance": out / "provenance.json"}
+    paths["comparison"].write_text(json.dumps(full, indent=2, default=_plain) + "\n")
+    paths["evidence"].write_text(json.dumps(result_json(result), indent=2) + "\n")
+    with paths["evidence_csv"].open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["model", "method", "log_evidence",
+                                          "log_evidence_error", "log_bayes_factor_vs_reference"])
+        w.writeheader()
+        w.writerows(result_json(result)["results"])
+    with paths["sensitivity_csv"].open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(result.sensitivity[0]) if result.sensitivity
+                           else ["prior"])
+        w.writeheader()
+        w.writerows(result.sensitivity)
+    md = _markdown(result, full, images)
+    paths["markdown"].write_text(md)
+    paths["html"].write_text(markdown_to_html(md, f"bayeslag compare: {', '.join(result.models)}"))
+    paths["provenance"].write_text(json.dumps(provenance(
+        list(command) if command is not None else None, result.config), indent=2,
+        default=_plain) + "\n")
+    for label, name in images.items():
+        paths[label] = out / name
+    return paths
+
+
+# ----------------------------------------------------------------------------------------------
+# CLI
+
+
+def add_compare_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``bayeslag compare``."""
+    p.add_argument("--events", action="append", metavar="PATH")
+    p.add_argument("--source", action="append", metavar="NAME|CARD.toml")
+    p.add_argument("--models", required=True, metavar="M1,M2,...",
+                   help="comma list of cards (the first is the reference); 'nolag' is λ = 0")
+    p.add_argument("--evidence", default="quadrature,bridge,nested", metavar="METHODS",
+                   help="comma list of quadrature, bridge, nested (default: all three)")
+    p.add_argument("--prior", metavar="FILE", default=None)
+    p.add_argument("--lambda-prior", metavar="SPEC", default=None,
+                   help="as in bayeslag fit; default: one uniform prior for all cards")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--num-warmup", type=int, default=1000)
+    p.add_argument("--num-samples", type=int, default=1000)
+    p.add_argument("--num-chains", type=int, default=4)
+    p.add_argument("--num-live", type=int, default=500, help="nested-sampling live points")
+    p.add_argument("--no-per-source", action="store_true",
+                   help="skip the per-source ln B (quadrature)")
+    p.add_argument("--realization", type=int, default=None)
+    p.add_argument("--on-outside", choices=("raise", "drop"), default="raise")
+    p.add_argument("--time-unit", default=None)
+    p.add_argument("--energy-unit", default=None)
+    p.add_argument("--progress", action="store_true", help="NUTS progress bars")
+    p.add_argument("--H0", type=float, default=73.0)
+    p.add_argument("--Om0", type=float, default=0.315)
+    p.add_argument("--json", action="store_true",
+                   help='print one JSON object {"reference", "results": [...]}')
+    return p
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``bayeslag compare``."""
+    from bayeslag.cli import CLIError, _cosmology, _event_source_pairs
+    from bayeslag.inference import _set_host_devices
+
+    _set_host_devices(int(args.num_chains))
+    models = [m.strip() for m in str(args.models).split(",") if m.strip()]
+    methods = [m.strip().lower() for m in str(args.evidence).split(",") if m.strip()]
+    for name in ("num_warmup", "num_samples", "num_chains", "num_live"):
+        if getattr(args, name) < (0 if name == "num_warmup" else 1):
+            raise CLIError(f"--{name.replace('_', '-')} must be positive, got "
+                           f"{getattr(args, name)}")
+    pairs = _event_source_pairs(args)
+    result = compare_models(pairs, models, methods=methods, prior_file=args.prior,
+                            lambda_prior=args.lambda_prior, seed=args.seed,
+                            num_warmup=args.num_warmup, num_samples=args.num_samples,
+                            num_chains=args.num_chains, num_live=args.num_live,
+                            per_source=not args.no_per_source, progress=args.progress,
+                            cosmo=_cosmology(args))
+    paths = write_report(result, args.out, command=["bayeslag", *sys.argv[1:]])
+    if args.json:
+        print(json.dumps(result_json(result)))
+    else:
+        full = _full_json(result)
+        print(f"reference {result.reference}; sources {', '.join(result.sources)}")
+        for r in full["readings"]:
+            print(f"  ln B({result.reference} vs {r['favoured_vs']}) = "
+                  f"{r['log_bayes_factor_reference_vs_model']:.3f} ± {r['error']:.3f}: "
+                  f"{r['reading']}")
+        print(f"  wrote {paths['markdown']}, {paths['html']}, {paths['evidence']}")
+    return 0

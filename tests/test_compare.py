@@ -1,0 +1,163 @@
+"""``bayeslag compare``: evidences per estimator, ln B, prior sensitivity, the report and the
+``--json`` object.
+
+Data: GRB 090510 (60 events, seed 41) simulated with JP and a strong lag (λ = 60 s/TeV, about
+4 posterior σ from 0), so that the cards' evidences differ and the no-lag model is disfavoured;
+and Mkn 501 (seed 42, no lag) for a two-source combination. The estimator-agreement tolerances
+are those of tests/test_evidence.py (|Δ ln Z| ≤ 0.1 nat and within 4 stated errors); the
+checks here are of the wiring: the same numbers in the JSON, the CSV and the report, ln B
+antisymmetric and additive, the reference first, and bad input named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+
+import jax.numpy as jnp
+import pytest
+
+import bayeslag.likelihood as lk
+from bayeslag.compare import (
+    add_compare_arguments,
+    cmd_compare,
+    compare_models,
+    result_json,
+    write_report,
+)
+from bayeslag.events import write_events
+from bayeslag.simulate import simulate
+from bayeslag.sources import load_source
+
+GRB = "grb090510_lat"
+MKN = "mkn501_magic2005"
+FAST = dict(num_warmup=300, num_samples=500, num_chains=2)
+
+
+def _events(source, seed, lam):
+    b = simulate(seed, source, "JP", lam)
+    return lk.EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]),
+                        jnp.asarray(b.mask[0]))
+
+
+@pytest.fixture(scope="module")
+def grb_result():
+    pairs = [(_events(GRB, 41, 60.0), load_source(GRB))]
+    return compare_models(pairs, ["JP", "DSR1", "nolag"], methods=["quadrature", "bridge"],
+                          lambda_prior="uniform:-400:400", seed=3, **FAST)
+
+
+def test_estimators_agree_and_json_shape(grb_result, tmp_path):
+    r = grb_result
+    for name in ("JP", "DSR1"):
+        zq, eq = r.log_z(name, "quadrature")
+        zb, eb = r.log_z(name, "bridge")
+        assert abs(zq - zb) <= max(0.1, 4 * math.hypot(eq, eb)), (name, zq, zb, eb)
+        assert eq < 1e-6  # quadrature converged
+    obj = result_json(r)
+    assert obj["reference"] == "JP"
+    assert list(obj) == ["reference", "results"]
+    for row in obj["results"]:
+        assert set(row) == {"model", "method", "log_evidence", "log_evidence_error",
+                            "log_bayes_factor_vs_reference"}
+        ref = next(x for x in obj["results"] if x["model"] == "JP"
+                   and x["method"] == (row["method"] if row["method"] != "exact"
+                                       else "quadrature"))
+        assert row["log_bayes_factor_vs_reference"] == pytest.approx(
+            row["log_evidence"] - ref["log_evidence"], abs=1e-12)
+    nolag = [x for x in obj["results"] if x["model"] == "nolag"]
+    assert len(nolag) == 1 and nolag[0]["method"] == "exact"
+    assert nolag[0]["log_evidence_error"] == 0.0
+    # a 4σ lag: the no-lag model loses against JP
+    assert nolag[0]["log_bayes_factor_vs_reference"] < -2.0
+    # ln B antisymmetric and additive
+    ab, _ = r.log_bayes_factor("JP", "DSR1")
+    ba, _ = r.log_bayes_factor("DSR1", "JP")
+    bc, _ = r.log_bayes_factor("DSR1", "nolag")
+    ac, _ = r.log_bayes_factor("JP", "nolag")
+    assert ab == pytest.approx(-ba, abs=1e-12) and ac == pytest.approx(ab + bc, abs=1e-12)
+
+
+def test_prior_sensitivity_and_savage_dickey(grb_result):
+    r = grb_result
+    priors = {row["prior"] for row in r.sensitivity}
+    assert len(priors) >= 3  # configured, 10x wider, Λ-based
+    # card vs card: both λ posteriors sit well inside both uniform priors, so 10× wider
+    # changes both ln Z by −ln 10 and leaves ln B(JP vs DSR1) unchanged (to quadrature error)
+    rows = {(row["prior"], row["model"]): row for row in r.sensitivity}
+    conf = next(p for p in priors if "configured" in p)
+    wide = next(p for p in priors if "10x wider" in p)
+    assert rows[(wide, "JP")]["log_evidence"] == pytest.approx(
+        rows[(conf, "JP")]["log_evidence"] - math.log(10.0), abs=1e-5)
+    assert rows[(wide, "DSR1")]["log_bayes_factor_vs_reference"] == pytest.approx(
+        rows[(conf, "DSR1")]["log_bayes_factor_vs_reference"], abs=1e-5)
+    # ... while the no-lag model gains ln 10 against JP
+    assert rows[(wide, "nolag")]["log_bayes_factor_vs_reference"] == pytest.approx(
+        rows[(conf, "nolag")]["log_bayes_factor_vs_reference"] + math.log(10.0), abs=1e-5)
+    # Savage–Dickey: the quadrature density ratio is ln Z(nolag) − ln Z(card) (exact in 1-D:
+    # the same numbers by another route); the KDE of the NUTS draws is the cheap estimate
+    for name in ("JP", "DSR1"):
+        sd = r.savage_dickey[name]
+        zq, _ = r.log_z(name, "quadrature")
+        exact = r.log_z("nolag")[0] - zq
+        assert sd["log_bayes_factor_nolag_vs_model_quadrature"] == pytest.approx(exact,
+                                                                                  abs=1e-6)
+        kde = sd["log_bayes_factor_nolag_vs_model_kde"]
+        assert math.isfinite(kde) and abs(kde - exact) <= max(0.5, 4 * sd["error_kde"]), sd
+
+
+def test_report_files_agree_with_the_result(grb_result, tmp_path):
+    paths = write_report(grb_result, tmp_path / "cmp")
+    for key in ("markdown", "html", "evidence", "comparison", "evidence_csv",
+                "sensitivity_csv", "provenance"):
+        assert paths[key].stat().st_size > 100, key
+    assert (tmp_path / "cmp" / "log_bayes_factors.png").stat().st_size > 5000
+    assert (tmp_path / "cmp" / "lambda_posteriors.png").stat().st_size > 5000
+    obj = json.loads(paths["evidence"].read_text())
+    assert obj == json.loads(json.dumps(result_json(grb_result)))
+    with paths["evidence_csv"].open() as f:
+        rows = list(csv.DictReader(f))
+    assert [float(x["log_evidence"]) for x in rows] == pytest.approx(
+        [x["log_evidence"] for x in obj["results"]], rel=1e-12)
+    md = paths["markdown"].read_text()
+    assert "Prior sensitivity" in md and "Savage–Dickey" in md and "Kass & Raftery" in md
+    assert "<table>" in paths["html"].read_text()
+
+
+def test_cmd_compare_two_sources_json(tmp_path, capsys):
+    """The command on two event files (quadrature only): exactly one JSON object on stdout,
+    the same numbers in DIR, and per-source ln B in the full record."""
+    grb = simulate(41, GRB, "JP", 60.0).event_list(0)
+    mkn = simulate(42, MKN, "JP", 0.0).event_list(0)
+    pg = write_events(grb, tmp_path / "grb.csv")
+    pm = write_events(mkn, tmp_path / "mkn.csv")
+    parser = argparse.ArgumentParser()
+    add_compare_arguments(parser)
+    args = parser.parse_args(["--events", str(pg), "--source", GRB, "--events", str(pm),
+                              "--source", MKN, "--models", "JP,SpaM,nolag", "--evidence",
+                              "quadrature", "--out", str(tmp_path / "out"), "--json"])
+    assert cmd_compare(args) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1
+    obj = json.loads(out[0])
+    assert obj["reference"] == "JP" and {r["model"] for r in obj["results"]} == {
+        "JP", "SpaM", "nolag"}
+    assert obj == json.loads((tmp_path / "out" / "evidence.json").read_text())
+    full = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    assert set(full["per_source"]) == {GRB, MKN}
+
+
+def test_compare_bad_input(tmp_path):
+    pairs = [(_events(GRB, 41, 0.0), load_source(GRB))]
+    with pytest.raises(ValueError, match="at least two models"):
+        compare_models(pairs, ["JP"], methods=["quadrature"])
+    with pytest.raises(ValueError, match="unknown method"):
+        compare_models(pairs, ["JP", "SpaM"], methods=["laplace"])
+    with pytest.raises(ValueError, match="listed twice"):
+        compare_models(pairs, ["JP", "jp"], methods=["quadrature"])
+    with pytest.raises(ValueError, match="different orders"):
+        compare_models(pairs, ["JP", "JP2"], methods=["quadrature"])
+    with pytest.raises(KeyError, match="NoSuchCard"):
+        compare_models(pairs, ["JP", "NoSuchCard"], methods=["quadrature"])
