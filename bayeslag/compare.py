@@ -708,7 +708,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                             num_chains=args.num_chains, num_live=args.num_live,
                             per_source=not args.no_per_source, progress=args.progress,
                             cosmo=_cosmology(args))
-    paths = write_report(result, args.out, command=["bayeslag", *sys.argv[1:]])
+    paths = write_report(result, args.out, command=getattr(args, "_argv", sys.argv[1:]))
     if args.json:
         print(json.dumps(result_json(result)))
     else:

@@ -429,7 +429,7 @@ def _report(tables: Any, checks: Sequence[Check], figures: Mapping[str, str],
     lines = [
         "# bayeslag reproduce: the paper's simulation study (arXiv:2412.16048) and its "
         "Bayesian counterpart", "",
-        f"Command: `{' '.join(record.get('command') or [])}`  ",
+        f"Command: `{record.get('command')}`  ",
         f"Revision {record.get('git_revision')}; {cfg['realizations']} realisations per source "
         f"and statistics; seed {cfg['seed']}; chunk size {cfg['chunk_size']}; sources "
         f"{', '.join(cfg['sources'])}; cards {', '.join(cfg['models'])}; H0 = {cfg['H0']}, "
@@ -589,7 +589,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     chunk_size=min(chunk, realizations), executor=args.executor,
                     address=args.address, n_workers=args.workers,
                     progress=not args.no_progress, cosmo=_cosmology(args),
-                    command=["bayeslag", *sys.argv[1:]])
+                    command=getattr(args, "_argv", sys.argv[1:]))
     if args.json:
         print(json.dumps({"checks": res["checks"], "timings": res["timings"]}, default=str))
     else:
