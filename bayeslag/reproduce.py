@@ -151,8 +151,8 @@ def plot_fig3(tables: Any, path: str | Path) -> list[Path]:
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_xticks(range(len(models)), models)
     ax.set_ylabel("reconstructed λ [s TeV$^{-1}$]")
-    ax.set_title(f"λ reconstructed from {stat} JP-injected sets, all sources combined",
-                 fontsize=10)
+    ax.set_title(f"λ reconstructed from {stat} {cfg['injected_model']}-injected sets, all "
+                 "sources combined", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = save_figure(fig, path)
@@ -301,8 +301,32 @@ def paper_checks(tables: Any) -> list[Check]:
             checks.append(_check(
                 "Fig. 2", "combined boosted: ratio DSR2 / JP of the limits", 0.16,
                 round(dsr2 / jp, 4), "within a factor 2 of 0.16", 0.08 <= dsr2 / jp <= 0.32))
-    # Fig. 3 -- reconstruction
+    # Figs. 3, 4 -- the paper's statements are about JP-injected sets compared with JP
     inj = cfg.get("injected_statistics") or []
+    if inj and (cfg["injected_model"] != "JP" or ref != "JP"):
+        stat = "boosted" if "boosted" in inj else inj[0]
+        lam0 = float(cfg["lambda_injected"])
+        rec = _med(tables, "lambda_min", injection="injected", statistics=stat, data="all",
+                   model=cfg["injected_model"])
+        checks.append(_check(
+            "Fig. 3", f"the injected card ({cfg['injected_model']}) reconstructs the injected "
+            "lag (no paper counterpart)", lam0, round(rec, 4),
+            "|median λ_min − λ_inj| < 5 % of λ_inj", abs(rec - lam0) < 0.05 * lam0))
+        others = [m for m in models if m != ref]
+        lnb = {m: _med(tables, "ln_B", injection="injected", statistics=stat, data="all",
+                       model=m) for m in others}
+        sig = {m: _med(tables, "lr_significance", injection="injected", statistics=stat,
+                       data="all", model=m) for m in others}
+        checks.append(_check(
+            "Fig. 4 (Bayesian)", f"ln B({ref} vs X) > 0 for every other card on "
+            f"{cfg['injected_model']}-injected sets (no paper counterpart)", "—",
+            ", ".join(f"{m} {v:.2f}" for m, v in lnb.items()), "median ln B > 0",
+            all(v > 0 for v in lnb.values())))
+        checks.append(_check(
+            "Fig. 4", f"the likelihood ratio prefers {ref} to every other card (no paper "
+            "counterpart)", "—", ", ".join(f"{m} {v:.2f}σ" for m, v in sig.items()),
+            "median significance > 0", all(v > 0 for v in sig.values())))
+        return checks
     if inj and has_all:
         stat = "boosted" if "boosted" in inj else inj[0]
         lam0 = float(cfg["lambda_injected"])
@@ -489,6 +513,8 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
               sources: Sequence[str] | None = None, seed: int = 20260701,
               chunk_size: int = 50, executor: str = "local", address: str | None = None,
               n_workers: int = 2, progress: bool = True, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+              injected_model: str = "JP", reference_model: str | None = None,
+              injected_statistics: Sequence[str] = ("boosted",),
               command: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the study and write the figures, tables and report into ``out_dir``.
 
@@ -504,7 +530,10 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     config = StudyConfig(realizations=realizations, statistics=tuple(statistics),
                          models=models, sources=tuple(sources or PAPER_SOURCES), seed=seed,
                          chunk_size=chunk_size, H0=cosmo.H0, Om0=cosmo.Om0,
-                         reference_model="JP" if "JP" in models else models[0])
+                         injected_model=injected_model,
+                         injected_statistics=tuple(injected_statistics),
+                         reference_model=reference_model or ("JP" if "JP" in models
+                                                             else models[0]))
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
     run_study(config, out / "study", executor=executor, address=address,
@@ -520,6 +549,8 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     for stem, fn in (("fig2_limits", plot_fig2), ("fig3_injected", plot_fig3),
                      ("fig4_discrimination", plot_fig4)):
         if stem != "fig2_limits" and not config.injected_statistics:
+            continue
+        if stem == "fig2_limits" and not config.statistics:
             continue
         paths = fn(tables, out / stem)
         figures[stem] = Path(paths[0]).name
@@ -556,7 +587,14 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentPars
     p.add_argument("--realizations", type=int, default=None,
                    help="realisations per source and statistics (1000; --quick: "
                    f"{QUICK['realizations']})")
-    p.add_argument("--statistics", default="standard,boosted", help="comma list")
+    p.add_argument("--statistics", default="standard,boosted",
+                   help="comma list for the no-lag limit study ('' for none)")
+    p.add_argument("--injected-model", default="JP",
+                   help="card of the injected lag (Λ = E_P) for Figs. 3 and 4 (JP)")
+    p.add_argument("--injected-statistics", default="boosted",
+                   help="comma list of statistics simulated with the lag ('' for none)")
+    p.add_argument("--reference-model", default=None,
+                   help="card the others are compared with in Fig. 4 (JP)")
     p.add_argument("--models", default=None, help="comma list of cards (the paper's six)")
     p.add_argument("--sources", default=None, help="comma list of source cards (all four)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")
@@ -578,13 +616,18 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentPars
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from bayeslag.cli import CLIError, _cosmology
 
-    realizations = args.realizations or (QUICK["realizations"] if args.quick else 1000)
-    chunk = args.chunk_size or (QUICK["chunk_size"] if args.quick else 50)
+    realizations = args.realizations if args.realizations is not None else (
+        QUICK["realizations"] if args.quick else 1000)
+    chunk = args.chunk_size if args.chunk_size is not None else (
+        QUICK["chunk_size"] if args.quick else 50)
     if realizations < 1 or chunk < 1:
         raise CLIError("--realizations and --chunk-size must be positive")
     if args.address and args.executor != "dask":
         raise CLIError("--address needs --executor dask")
     res = reproduce(args.out, realizations=realizations, statistics=_csv(args.statistics),
+                    injected_model=args.injected_model,
+                    injected_statistics=_csv(args.injected_statistics),
+                    reference_model=args.reference_model,
                     models=_csv(args.models), sources=_csv(args.sources), seed=args.seed,
                     chunk_size=min(chunk, realizations), executor=args.executor,
                     address=args.address, n_workers=args.workers,
