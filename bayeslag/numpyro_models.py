@@ -547,6 +547,14 @@ class LagModel:
         """
         lam = jnp.asarray(lam, dtype=jnp.float64)
         batched = jnp.ndim(data.kappa_offset) == 2
+        if not batched and lam.size > 0:
+            # κ_* as an argument: one compilation per source set, order and fixed nuisance
+            # values (and λ shape), shared by every card (bayeslag.evidence keeps the cache)
+            from bayeslag.evidence import _lambda_grid_function
+
+            kappas = self.kappas({}, data)
+            fn = _lambda_grid_function(self)
+            return np.asarray(fn(lam.reshape(-1), kappas, data)).reshape(lam.shape)
         key = ("lambda_grid", lam.shape, batched)
         fn = self._pointwise_cache.get(key)
         if fn is None:

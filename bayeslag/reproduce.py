@@ -534,6 +534,9 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
                          injected_statistics=tuple(injected_statistics),
                          reference_model=reference_model or ("JP" if "JP" in models
                                                              else models[0]))
+    # provenance of the code that runs (taken before the run: the revision at the start)
+    record = provenance(list(command) if command is not None else None,
+                        {**config.to_dict(), "hash": config.hash, "executor": executor})
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
     run_study(config, out / "study", executor=executor, address=address,
@@ -563,8 +566,6 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     (out / "tables" / "checks.json").write_text(json.dumps(checks, indent=1,
                                                            default=str) + "\n")
     timings["figures_and_tables_s"] = round(time.perf_counter() - t1, 2)
-    record = provenance(list(command) if command is not None else None,
-                        {**config.to_dict(), "hash": config.hash, "executor": executor})
     (out / "provenance.json").write_text(json.dumps(record, indent=1, default=str) + "\n")
     md = _report(tables, checks, figures, record, timings)
     (out / "report.md").write_text(md)

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import pytest
 
 import bayeslag.likelihood as lk
+from bayeslag.cli import main
 from bayeslag.compare import (
     add_compare_arguments,
     cmd_compare,
@@ -126,6 +127,27 @@ def test_report_files_agree_with_the_result(grb_result, tmp_path):
     assert "<table>" in paths["html"].read_text()
 
 
+def test_cmd_compare_json(tmp_path, capsys):
+    """The command on one event file (quadrature only): exactly one JSON object on stdout and
+    the same numbers in DIR."""
+    grb = simulate(41, GRB, "JP", 60.0).event_list(0)
+    pg = write_events(grb, tmp_path / "grb.csv")
+    assert main(["compare", "--events", str(pg), "--source", GRB, "--models",
+                 "JP,SpaM,nolag", "--evidence", "quadrature", "--out", str(tmp_path / "out"),
+                 "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1
+    obj = json.loads(out[0])
+    assert obj["reference"] == "JP" and [r["model"] for r in obj["results"]] == [
+        "JP", "SpaM", "nolag"]
+    assert obj == json.loads((tmp_path / "out" / "evidence.json").read_text())
+    prov = json.loads((tmp_path / "out" / "provenance.json").read_text())
+    assert prov["command"].startswith("bayeslag compare --events")
+    assert main(["compare", "--events", str(pg), "--source", GRB, "--models", "JP",
+                 "--out", str(tmp_path / "bad")]) == 2
+
+
+@pytest.mark.slow
 def test_cmd_compare_two_sources_json(tmp_path, capsys):
     """The command on two event files (quadrature only): exactly one JSON object on stdout,
     the same numbers in DIR, and per-source ln B in the full record."""
