@@ -442,6 +442,12 @@ def _table_md(tables: Any, injection: str, data: str, keys: Sequence[tuple[str, 
     return lines
 
 
+def _lambda_note(cfg: Mapping[str, Any]) -> str:
+    if cfg.get("injected_lambda") is None:
+        return ", Λ = E_P; the paper's 36 s/TeV is the H0 = 70 value"
+    return ", set by --injected-lambda"
+
+
 def _report(tables: Any, checks: Sequence[Check], figures: Mapping[str, str],
             record: Mapping[str, Any], timings: Mapping[str, Any]) -> str:
     cfg = tables.config
@@ -458,7 +464,7 @@ def _report(tables: Any, checks: Sequence[Check], figures: Mapping[str, str],
         f"and statistics; seed {cfg['seed']}; chunk size {cfg['chunk_size']}; sources "
         f"{', '.join(cfg['sources'])}; cards {', '.join(cfg['models'])}; H0 = {cfg['H0']}, "
         f"Ωm = {cfg['Om0']}; injected λ = {cfg['lambda_injected']:.4f} s/TeV "
-        f"({cfg['injected_model']}, Λ = E_P; the paper's 36 s/TeV is the H0 = 70 value); "
+        f"({cfg['injected_model']}{_lambda_note(cfg)}); "
         f"λ prior: {cfg['prior']} (see `bayeslag/study.py`).", "",
         f"**{n_ok} of {len(checks)} statements of the paper agree with this run** (each "
         "computed from the tables with the criterion shown; the source cards are "
@@ -514,6 +520,7 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
               chunk_size: int = 50, executor: str = "local", address: str | None = None,
               n_workers: int = 2, progress: bool = True, cosmo: Cosmology = DEFAULT_COSMOLOGY,
               injected_model: str = "JP", reference_model: str | None = None,
+              injected_lambda: float | None = None,
               injected_statistics: Sequence[str] = ("boosted",),
               command: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the study and write the figures, tables and report into ``out_dir``.
@@ -530,7 +537,7 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     config = StudyConfig(realizations=realizations, statistics=tuple(statistics),
                          models=models, sources=tuple(sources or PAPER_SOURCES), seed=seed,
                          chunk_size=chunk_size, H0=cosmo.H0, Om0=cosmo.Om0,
-                         injected_model=injected_model,
+                         injected_model=injected_model, injected_lambda=injected_lambda,
                          injected_statistics=tuple(injected_statistics),
                          reference_model=reference_model or ("JP" if "JP" in models
                                                              else models[0]))
@@ -592,6 +599,8 @@ def add_reproduce_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentPars
                    help="comma list for the no-lag limit study ('' for none)")
     p.add_argument("--injected-model", default="JP",
                    help="card of the injected lag (Λ = E_P) for Figs. 3 and 4 (JP)")
+    p.add_argument("--injected-lambda", type=float, default=None, metavar="LAMBDA",
+                   help="injected λ [s TeV^-I] (default: Λ = E_P, 34.62 s/TeV at H0 = 73)")
     p.add_argument("--injected-statistics", default="boosted",
                    help="comma list of statistics simulated with the lag ('' for none)")
     p.add_argument("--reference-model", default=None,
@@ -626,7 +635,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.address and args.executor != "dask":
         raise CLIError("--address needs --executor dask")
     res = reproduce(args.out, realizations=realizations, statistics=_csv(args.statistics),
-                    injected_model=args.injected_model,
+                    injected_model=args.injected_model, injected_lambda=args.injected_lambda,
                     injected_statistics=_csv(args.injected_statistics),
                     reference_model=args.reference_model,
                     models=_csv(args.models), sources=_csv(args.sources), seed=args.seed,
