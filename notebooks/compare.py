@@ -73,7 +73,7 @@ for row in result_json(result)["results"]:
           f"{row['log_bayes_factor_vs_reference']:8.3f}")
 for other in result.models[1:]:
     lnb, err = result.log_bayes_factor("JP", other)
-    print(f"ln B(JP vs {other}) = {lnb:.2f} ± {err:.2f}: {jeffreys_reading(lnb, 'JP', other)}")
+    print(f"ln B(JP vs {other}) = {lnb:.2f} ± {err:.2f}: {jeffreys_reading(lnb, ('JP', other))}")
 
 # %% [markdown]
 # ## The report

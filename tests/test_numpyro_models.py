@@ -243,10 +243,15 @@ def test_same_shapes_do_not_retrace_or_recompile():
     kw = dict(num_warmup=150, num_samples=100, num_chains=2, chain_method="sequential")
     dt1 = sample(model, first, rng_key=1, **kw)
     traces = model.trace_count
+    # (other tests may have compiled this model object with other sampler settings: the
+    # check is that the second data set adds no entry and no compilation to any of them)
+    entries = dict(_COMPILED[model])
+    sizes = {k: c.sequential._cache_size() for k, c in entries.items()}
+    assert 1 in sizes.values()
     dt2 = sample(model, second, rng_key=2, **kw)
     assert model.trace_count == traces
-    (compiled,) = _COMPILED[model].values()
-    assert compiled.sequential._cache_size() == 1
+    assert dict(_COMPILED[model]) == entries
+    assert {k: c.sequential._cache_size() for k, c in entries.items()} == sizes
     # different data give different posteriors (the data really are arguments)
     assert not np.allclose(dt1.posterior.lam.values, dt2.posterior.lam.values)
 
