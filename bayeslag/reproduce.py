@@ -234,6 +234,8 @@ def paper_checks(tables: Any) -> list[Check]:
     flagged ``approximate`` in the cards); the discrimination strength compares the median
     significance with the paper's 4.3 σ within ± 1 σ.
     """
+    from bayeslag.sources import load_source
+
     cfg = tables.config
     models = list(cfg["models"])
     ref = cfg["reference_model"]
@@ -266,8 +268,7 @@ def paper_checks(tables: Any) -> list[Check]:
                 "JP's median frequentist subluminal Λ limit is the largest of the cards in "
                 "every source and the combination", wins == total))
     # Fig. 2 -- DSR1, DSR2, CInd weaker at low z
-    low = min(srcs, key=lambda s: __import__("bayeslag.sources", fromlist=["x"])
-              .load_source(s).redshift)
+    low = min(srcs, key=lambda s: load_source(s).redshift)
     for stat in stats:
         jp = _med(tables, "Lambda_subluminal_EP", injection="none", statistics=stat, data=low,
                   model="JP")

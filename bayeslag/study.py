@@ -659,14 +659,18 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
-def _atomic_savez(path: Path, arrays: Mapping[str, Any]) -> None:
-    """Write an .npz so that ``path`` is either absent or complete (temp file + os.replace)."""
+@contextlib.contextmanager
+def _atomic_open(path: Path, mode: str) -> Iterator[Any]:
+    """Open a temporary file beside ``path`` for writing; on success it is fsynced and moved
+    onto ``path`` (``os.replace``), so ``path`` is either absent or complete; on failure the
+    temporary file is removed."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.chmod(tmp, _umask_mode())  # mkstemp makes 0600; results are ordinary files
     try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+        with os.fdopen(fd, mode, **({} if "b" in mode else
+                                    {"encoding": "utf-8", "newline": ""})) as fh:
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -674,22 +678,18 @@ def _atomic_savez(path: Path, arrays: Mapping[str, Any]) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _atomic_savez(path: Path, arrays: Mapping[str, Any]) -> None:
+    """Write an .npz atomically (:func:`_atomic_open`)."""
+    with _atomic_open(path, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.chmod(tmp, _umask_mode())
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    """Write a text file atomically (:func:`_atomic_open`)."""
+    with _atomic_open(path, "w") as fh:
+        fh.write(text)
 
 
 def _chunk_path(out_dir: Path, stage: str, key: str) -> Path:
@@ -1076,14 +1076,12 @@ def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") 
     keys: list[str] = []
     for r in tables.rows:
         keys.extend(k for k in r if k not in keys)
-    tmp = csv_path.with_name(f".{csv_path.name}.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as fh:
+    with _atomic_open(csv_path, "w") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in tables.rows:
             w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else
                             repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    os.replace(tmp, csv_path)
     json_path = out / f"{stem}_summary.json"
     doc = {"config": tables.config, "kappa_star": tables.kappa,
            "rows": [{k: _json_value(v) for k, v in r.items()} for r in tables.rows]}

@@ -40,6 +40,7 @@ import numpyro  # noqa: E402
 numpyro.set_host_device_count(max(_chains, 1))
 
 import jax  # noqa: E402
+from _machine import cpu_model, load_average  # noqa: E402  (benchmarks/ is on sys.path)
 
 import bayeslag  # noqa: E402
 from bayeslag.evidence import log_evidence  # noqa: E402
@@ -57,23 +58,6 @@ NUISANCE_PRIORS = {
         "grb190114c_magic": {"template.index": {"dist": "normal", "loc": 1.51, "scale": 0.1}},
     }
 }
-
-
-def _load() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _timed(fn, *args, **kwargs):
@@ -103,11 +87,11 @@ def main(argv: list[str] | None = None) -> int:
                         default=Path(__file__).resolve().parent / "results" / "evidence.json")
     args = parser.parse_args(argv)
 
-    machine = {"nproc": os.cpu_count(), "cpu_model": _cpu_model(),
+    machine = {"nproc": os.cpu_count(), "cpu_model": cpu_model(),
                "platform": platform.platform(), "python": sys.version.split()[0],
                "jax": jax.__version__, "numpyro": numpyro.__version__,
                "bayeslag": bayeslag.__version__, "jax_backend": jax.default_backend(),
-               "devices": jax.local_device_count(), "load_average_before": _load()}
+               "devices": jax.local_device_count(), "load_average_before": load_average()}
     print(json.dumps(machine), flush=True)
     names = available_sources()
     events = []
@@ -127,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     args.output.parent.mkdir(parents=True, exist_ok=True)
 
     def record(row):
-        row["load_average_after"] = _load()
+        row["load_average_after"] = load_average()
         rows.append(row)
         print(json.dumps(row), flush=True)
         args.output.write_text(json.dumps(out, indent=2) + "\n")  # after every step
@@ -138,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             for card in args.cards:
                 model = build_model(card, names, priors)
                 data = model.data(events)
-                load0 = _load()
+                load0 = load_average()
                 first, t_first = _timed(log_evidence, model, data)
                 warm = [_timed(log_evidence, model, data)[1]
                         for _ in range(max(args.repeats, 1))]
@@ -155,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         model = build_model("JP", names, priors)
         data = model.data(events)
         if "bridge" in args.methods:
-            load0 = _load()
+            load0 = load_average()
             dt, t_nuts = _timed(
                 sample, model, data, rng_key=args.seed, num_warmup=args.num_warmup,
                 num_samples=args.num_samples, num_chains=args.num_chains,
@@ -178,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                     "best_s_beyond_nuts": round(min(warm), 3),
                     "load_average_before": load0})
         if "nested" in args.methods:
-            load0 = _load()
+            load0 = load_average()
             first, t_first = _timed(log_evidence, model, data, "nested", rng_key=1,
                                     num_live=args.num_live)
             second, t_second = _timed(log_evidence, model, data, "nested", rng_key=2,

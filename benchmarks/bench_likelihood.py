@@ -49,6 +49,7 @@ import scipy
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy_reference as nr
+from _machine import cpu_model, load_average
 
 import bayeslag
 from bayeslag import frequentist as fq
@@ -73,23 +74,6 @@ ORDER = 1
 # machine facts and timing
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
 def _cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
@@ -100,7 +84,7 @@ class Timer:
     waited, e.g. for a CPU taken by another process)."""
 
     def __enter__(self):
-        self.load = _load()
+        self.load = load_average()
         self._w, self._c = time.perf_counter(), _cpu()
         return self
 
@@ -532,11 +516,11 @@ def main(argv: list[str] | None = None) -> int:
     parts = set(args.parts.split(","))
 
     machine = {
-        "nproc": os.cpu_count(), "cpu_model": _cpu_model(), "platform": platform.platform(),
+        "nproc": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
         "python": sys.version.split()[0], "jax": jax.__version__, "numpy": np.__version__,
         "scipy": scipy.__version__, "bayeslag": bayeslag.__version__,
         "jax_backend": jax.default_backend(), "jax_devices": [str(d) for d in jax.devices()],
-        "load_average_at_start": _load(),
+        "load_average_at_start": load_average(),
     }
     print(f"machine: {machine['nproc']} CPUs ({machine['cpu_model']}), jax {machine['jax']} "
           f"({machine['jax_backend']}), numpy {machine['numpy']}, scipy {machine['scipy']}, "
@@ -560,7 +544,7 @@ def main(argv: list[str] | None = None) -> int:
     if "b" in parts:
         result["b"] = part_b(args.seed + 1, args.realizations, args.numpy_realizations,
                              args.chunk_size)
-    machine["load_average_at_end"] = _load()
+    machine["load_average_at_end"] = load_average()
     result["benchmark_wall_s"] = round(time.perf_counter() - start, 1)
     targets = {}
     if "a" in result:

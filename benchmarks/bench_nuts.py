@@ -52,6 +52,7 @@ numpyro.set_host_device_count(max(_chains, 1))
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
+from _machine import cpu_model, load_average  # noqa: E402  (benchmarks/ is on sys.path)
 
 import bayeslag  # noqa: E402
 from bayeslag.inference import sample, summarize  # noqa: E402
@@ -85,23 +86,6 @@ NUISANCE_PRIORS = {
         },
     }
 }
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load_average() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 def _cpu_seconds() -> float:
@@ -150,11 +134,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     machine = {
-        "nproc": os.cpu_count(), "cpu_model": _cpu_model(), "platform": platform.platform(),
+        "nproc": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
         "python": sys.version.split()[0], "jax": jax.__version__,
         "numpyro": numpyro.__version__, "bayeslag": bayeslag.__version__,
         "jax_backend": jax.default_backend(), "devices": jax.local_device_count(),
-        "load_average_before": _load_average(),
+        "load_average_before": load_average(),
     }
     print(f"machine: {machine['nproc']} CPUs ({machine['cpu_model']}), jax {machine['jax']} "
           f"{machine['jax_backend']} with {machine['devices']} devices, load average "
@@ -210,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             "mean_leapfrog_steps": round(float(np.mean(steps)), 2),
             "diagnostics_ok": summary["diagnostics_ok"],
             "lambda_mean": summary["lambda_mean"], "lambda_ci95": summary["lambda_ci95"],
-            "load_average_after": _load_average(),
+            "load_average_after": load_average(),
         }
         results.append(row)
         print(json.dumps(row), flush=True)

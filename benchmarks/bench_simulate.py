@@ -24,28 +24,12 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _machine import cpu_model, load_average
 
 import bayeslag
 from bayeslag import simulate as sim
 from bayeslag.physics import lambda_planck
 from bayeslag.sources import available_sources, load_source
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load_average() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,14 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     lam = lambda_planck(1)
     machine = {
         "nproc": os.cpu_count(),
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "platform": platform.platform(),
         "python": sys.version.split()[0],
         "jax": jax.__version__,
         "numpy": np.__version__,
         "bayeslag": bayeslag.__version__,
         "jax_backend": jax.default_backend(),
-        "load_average_before": _load_average(),
+        "load_average_before": load_average(),
     }
     print(f"machine: {machine['nproc']} CPUs, {machine['cpu_model']}, jax {machine['jax']} "
           f"({machine['jax_backend']}), load average {machine['load_average_before']}")
@@ -105,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     total = sum(r["run_s"] for r in rows)
     total_compile = sum(r["compile_s"] for r in rows)
     print(f"  total run {total:.2f} s (target < 30 s), total compile {total_compile:.2f} s")
-    machine["load_average_after"] = _load_average()
+    machine["load_average_after"] = load_average()
     result = {
         "command": "benchmarks/bench_simulate.py " + " ".join(argv if argv is not None
                                                                else sys.argv[1:]),
