@@ -1,11 +1,11 @@
 """bayeslag: Bayesian tests of modified photon dispersion relations with gamma-ray time lags.
 
-Importing the package turns on JAX's float64 mode (in :mod:`bayeslag._config`, the one place
-that does it). The physics layer is importable without numpyro or matplotlib.
+Importing the package turns on JAX's float64 mode (in :mod:`bayeslag._internal.config`, the one
+place that does it). The physics layer is importable without numpyro or matplotlib.
 """
 
-from bayeslag import _config  # noqa: F401  (enables float64 before anything touches JAX)
-from bayeslag._config import Float64Error, require_x64
+from bayeslag._internal import config  # noqa: F401  (float64 before anything touches JAX)
+from bayeslag._internal.config import Float64Error, require_x64
 from bayeslag.cards import CardError, DispersionCard, Term, available, load, load_file
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,

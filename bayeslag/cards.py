@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from bayeslag._toml import (
+from bayeslag._internal import registry
+from bayeslag._internal.toml import (
     CardError,
     as_float,
     check_keys,
@@ -43,6 +44,7 @@ from bayeslag._toml import (
 )
 
 __all__ = [
+    "PAPER_MODELS",
     "CardError",
     "DispersionCard",
     "Term",
@@ -51,6 +53,9 @@ __all__ = [
     "load",
     "load_file",
 ]
+
+#: The six lag-redshift cards the paper compares (its Figs. 1-4), in its order.
+PAPER_MODELS = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
 
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
@@ -299,65 +304,17 @@ def load_file(path: str | Path) -> DispersionCard:
 
 
 # ----------------------------------------------------------------------------------------------
-# built-in registry
+# built-in registry (bayeslag._internal.registry)
 
 
 def builtin_dirs(kind: str) -> list[Path]:
-    """Folders holding the built-in cards of one kind (``dispersion`` or ``sources``).
-
-    In a wheel the cards are shipped inside the package (``bayeslag/_builtin_models``); in a
-    source checkout or an editable install they are the repository's top-level ``models/``.
-    """
-    here = Path(__file__).resolve().parent
-    candidates = [here / "_builtin_models" / kind, here.parent / "models" / kind]
-    return [c for c in candidates if c.is_dir()]
-
-
-@functools.cache
-def _registry(kind: str) -> dict[str, Path]:
-    reg: dict[str, Path] = {}
-    for folder in builtin_dirs(kind):
-        for f in sorted(folder.glob("*.toml")):
-            data = read_toml(f)
-            name = data.get("name", f.stem)
-            if not isinstance(name, str):
-                raise CardError(f, "name", "expected a string")
-            reg.setdefault(name, f)
-            for alias in data.get("aliases", []) or []:
-                reg.setdefault(str(alias), f)
-        if reg:
-            break  # the first folder found wins: never mix a wheel's cards with a checkout's
-    return reg
-
-
-def _canonical_names(kind: str) -> list[str]:
-    reg = _registry(kind)
-    names = []
-    for name, f in reg.items():
-        if read_toml(f).get("name") == name:
-            names.append(name)
-    return names
+    """Folders holding the built-in cards of one kind (``dispersion`` or ``sources``)."""
+    return registry.builtin_dirs(kind)
 
 
 def available() -> list[str]:
     """Names of the built-in dispersion cards, in a stable order (sorted by file name)."""
-    return _canonical_names("dispersion")
-
-
-def _looks_like_path(name: str) -> bool:
-    return name.endswith(".toml") or "/" in name or "\\" in name
-
-
-def _lookup(kind: str, name: str) -> Path:
-    reg = _registry(kind)
-    if name in reg:
-        return reg[name]
-    folded = {k.lower(): v for k, v in reg.items()}
-    if name.lower() in folded:
-        return folded[name.lower()]
-    raise KeyError(f"unknown {'model' if kind == 'dispersion' else 'source'} '{name}'; "
-                   f"available: {', '.join(_canonical_names(kind))} "
-                   "(or give the path of a .toml card)")
+    return registry.canonical_names("dispersion")
 
 
 @functools.cache
@@ -378,6 +335,6 @@ def load(name: str | Path) -> DispersionCard:
     if isinstance(name, DispersionCard):
         return name
     text = str(name)
-    if isinstance(name, Path) or _looks_like_path(text):
+    if isinstance(name, Path) or registry.looks_like_path(text):
         return _load_cached(str(Path(text).resolve()))
-    return _load_cached(str(_lookup("dispersion", text)))
+    return _load_cached(str(registry.lookup("dispersion", text)))

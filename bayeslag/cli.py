@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from bayeslag._toml import CardError
+from bayeslag._internal.toml import CardError
 
 
 class CLIError(Exception):
@@ -104,8 +104,8 @@ def cmd_kappa(args: argparse.Namespace) -> int:
 
     cosmo = _cosmology(args)
     if args.plot:
+        from bayeslag._internal.jsonio import write_provenance
         from bayeslag.plots import PAPER_MODELS, plot_kappa
-        from bayeslag.provenance import write_provenance
 
         models = args.model or list(PAPER_MODELS)
         for m in models:
@@ -262,7 +262,7 @@ def cmd_events(args: argparse.Namespace) -> int:
                          "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).") if hess
             else "")
         summary["light_curve"] = [str(w) for w in written]
-        from bayeslag.provenance import write_provenance
+        from bayeslag._internal.jsonio import write_provenance
 
         lc = Path(args.light_curve)
         write_provenance(lc.with_name(lc.stem + ".provenance.json"),
@@ -339,7 +339,7 @@ def cmd_limits(args: argparse.Namespace) -> int:
 
 
 def cmd_coverage(args: argparse.Namespace) -> int:
-    from bayeslag.provenance import provenance
+    from bayeslag._internal.jsonio import provenance
     from bayeslag.validation import coverage_and_bias
 
     sources = [x for v in args.source for x in v.split(",") if x]

@@ -46,7 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jsonio import to_plain, write_provenance
 from bayeslag._report import markdown_to_html
 from bayeslag.cards import DispersionCard, load
 from bayeslag.likelihood import EventData
@@ -398,20 +399,10 @@ def _quadrature_applies(model: Any) -> bool:
 
 def _as_dict(obj: Any) -> dict[str, Any]:
     if isinstance(obj, Mapping):
-        return {k: _plain(v) for k, v in obj.items()}
+        return {k: to_plain(v) for k, v in obj.items()}
     if hasattr(obj, "__dataclass_fields__"):
-        return {k: _plain(getattr(obj, k)) for k in obj.__dataclass_fields__}
-    return {"value": _plain(obj)}
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, np.generic | np.ndarray):
-        return v.tolist()
-    if isinstance(v, Mapping):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_plain(x) for x in v]
-    return v
+        return {k: to_plain(getattr(obj, k)) for k in obj.__dataclass_fields__}
+    return {"value": to_plain(obj)}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -621,7 +612,6 @@ def write_report(result: Comparison, out_dir: str | Path,
     """Write ``report.md``, ``report.html``, ``comparison.json`` (everything),
     ``evidence.json`` (the ``--json`` object), ``evidence.csv``, ``prior_sensitivity.csv``,
     the plots and ``provenance.json`` into ``out_dir``."""
-    from bayeslag.provenance import provenance
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -631,7 +621,7 @@ def write_report(result: Comparison, out_dir: str | Path,
              "markdown": out / "report.md", "html": out / "report.html",
              "evidence_csv": out / "evidence.csv", "sensitivity_csv": out / "prior_sensitivity.csv",
              "provenance": out / "provenance.json"}
-    paths["comparison"].write_text(json.dumps(full, indent=2, default=_plain) + "\n")
+    paths["comparison"].write_text(json.dumps(full, indent=2, default=to_plain) + "\n")
     paths["evidence"].write_text(json.dumps(result_json(result), indent=2) + "\n")
     with paths["evidence_csv"].open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["model", "method", "log_evidence",
@@ -646,9 +636,8 @@ def write_report(result: Comparison, out_dir: str | Path,
     md = _markdown(result, full, images)
     paths["markdown"].write_text(md)
     paths["html"].write_text(markdown_to_html(md, f"bayeslag compare: {', '.join(result.models)}"))
-    paths["provenance"].write_text(json.dumps(provenance(
-        list(command) if command is not None else None, result.config), indent=2,
-        default=_plain) + "\n")
+    write_provenance(paths["provenance"], list(command) if command is not None else None,
+                     to_plain(result.config))
     for label, name in images.items():
         paths[label] = out / name
     return paths

@@ -75,9 +75,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jaxtools import as_key, seed_int
 from bayeslag.likelihood import EventData
-from bayeslag.numpyro_models import LagModel, ModelData
+from bayeslag.numpyro_models import (
+    LagModel,
+    ModelData,
+    lambda_fgh_function,
+    lambda_grid_function,
+)
 
 __all__ = [
     "BayesFactor",
@@ -297,7 +303,7 @@ class _Densities:
         site = self.sites[0]
         lp = np.asarray(self.dists[site.name].log_prob(jnp.asarray(u)))
         kappas = model.kappas({}, data)
-        fn = _lambda_grid_function(model)
+        fn = lambda_grid_function(model)
         if model.sign_marginalised:
             lam_abs = np.asarray(model.lam_abs_from_log10_scale(jnp.asarray(u)))
             both = np.asarray(fn(jnp.concatenate([lam_abs, -lam_abs]), kappas, data))
@@ -325,7 +331,7 @@ class _Densities:
         """Jitted (f, ∇f, ∇²f) of the log joint in the constrained coordinates."""
         fn = self._cache.get("fgh")
         if fn is None and self.model.is_lambda_only:
-            shared = _lambda_fgh_function(self.model)
+            shared = lambda_fgh_function(self.model)
             d = self.dists[self.sites[0].name]
 
             def prior(u):
@@ -355,60 +361,6 @@ class _Densities:
 
 
 _DENSITIES: dict[int, tuple[LagModel, _Densities]] = {}
-_LAMBDA_GRID: dict[Any, Callable] = {}
-
-
-def _lambda_grid_function(model: LagModel) -> Callable:
-    """Jitted (λ array, κ_* per source, data) ↦ Σ_S log L_S(λ κ_S) of a λ-only model, the same
-    sum as :meth:`LagModel.lambda_log_likelihood` but with κ_* an argument: one compilation
-    per source set, order and fixed nuisance values (and shapes), shared by every card."""
-    import json
-
-    key = (model.sources, model.order, model.cosmo,
-           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
-    fn = _LAMBDA_GRID.get(key)
-    if fn is None:
-        models = model.source_models({})
-
-        def grid(lam, kappas, data):
-            return jax.lax.map(lambda x: model.log_likelihood(x, kappas, models, data), lam,
-                               batch_size=min(16, lam.shape[0]))
-
-        fn = jax.jit(grid)
-        _LAMBDA_GRID[key] = fn
-    return fn
-
-
-def _lambda_fgh_function(model: LagModel) -> Callable:
-    """Jitted (x, κ_*, data) ↦ (ℓ, ℓ', ℓ'') of the log-likelihood of a λ-only model in its
-    sampled coordinate (λ, or log10 Λ with the two signs summed), shared by the cards as in
-    :func:`_lambda_grid_function`."""
-    import json
-
-    key = ("fgh", model.sources, model.order, model.cosmo, model.sign_marginalised,
-           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
-    fn = _LAMBDA_GRID.get(key)
-    if fn is None:
-        models = model.source_models({})
-        sign = model.sign_marginalised
-
-        def ll(x, kappas, data):
-            if sign:
-                lam_abs = model.lam_abs_from_log10_scale(x)
-                a = model.log_likelihood(lam_abs, kappas, models, data)
-                b = model.log_likelihood(-lam_abs, kappas, models, data)
-                return jnp.logaddexp(a, b) - math.log(2.0)
-            return model.log_likelihood(x, kappas, models, data)
-
-        def fgh(x, kappas, data):
-            f = lambda y: ll(y, kappas, data)  # noqa: E731
-            return f(x), jax.grad(f)(x), jax.grad(jax.grad(f))(x)
-
-        fn = jax.jit(fgh)
-        _LAMBDA_GRID[key] = fn
-    return fn
-
-
 def _densities(model: LagModel) -> _Densities:
     entry = _DENSITIES.get(id(model))
     if entry is None or entry[0] is not model:
@@ -753,7 +705,7 @@ def _bridge(model: LagModel, data: ModelData, *, rng_key: Any, posterior: Any,
     cov = np.atleast_2d(np.cov(z_fit, rowvar=False))
     chol = np.linalg.cholesky(cov + 1e-300 * np.eye(dim))
     n2 = int(num_proposal) if num_proposal is not None else n1
-    rng = np.random.default_rng(_seed_int(rng_key))
+    rng = np.random.default_rng(seed_int(rng_key))
     z_prop = mean + rng.standard_normal((n2, dim)) @ chol.T
     log_det = float(np.sum(np.log(np.diag(chol))))
 
@@ -805,15 +757,6 @@ def _bridge(model: LagModel, data: ModelData, *, rng_key: Any, posterior: Any,
         "total_time_s": time.perf_counter() - t_total,
         "error_note": "sqrt(RE^2); TOOLING.md measured it 1.1-1.4x too small",
     })
-
-
-def _seed_int(rng_key: Any) -> int:
-    if isinstance(rng_key, int | np.integer) and not isinstance(rng_key, bool):
-        return int(rng_key)
-    data = np.asarray(jax.random.key_data(rng_key) if jax.dtypes.issubdtype(
-        getattr(rng_key, "dtype", np.float64), jax.dtypes.prng_key) else rng_key)
-    return int(np.sum(data.astype(np.uint64) * np.arange(1, data.size + 1, dtype=np.uint64))
-               % (2 ** 63))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -894,9 +837,7 @@ def _nested(model: LagModel, data: ModelData, *, rng_key: Any, num_live: int,
                                       steps_per_call))
         _NESTED[key] = entry
     runner = entry[1]
-    from bayeslag.inference import _as_key
-
-    k_init, k_run, k_w = jax.random.split(_as_key(rng_key), 3)
+    k_init, k_run, k_w = jax.random.split(as_key(rng_key), 3)
     state = runner.init(k_init, data)
     if not np.all(np.isfinite(np.asarray(state.particles.loglikelihood))):
         bad = int(np.sum(~np.isfinite(np.asarray(state.particles.loglikelihood))))

@@ -22,20 +22,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
-from bayeslag._rootfind import (
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jaxtools import chunked, sinh_grid
+from bayeslag._internal.rootfind import (
     ProfileResult,
     hermite_interpolant,
     profile_search,
     values_and_derivatives,
 )
 from bayeslag.cards import DispersionCard, load
-from bayeslag.likelihood import EventData, profile_function
+from bayeslag.likelihood import EventData, mu_range, profile_function
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     PLANCK_ENERGY_GEV,
     Cosmology,
-    delay,
     kappa_star,
     scale_from_lambda,
 )
@@ -62,22 +62,10 @@ _STUDY_GRID_POINTS = 129
 _STUDY_CONCENTRATION = 8.0
 
 
-def mu_range(source: SourceCard | SourceModel, order: int) -> float:
-    """The lag μ = λκ [s TeV^-I] that moves the highest-energy photons by one window length."""
-    lever = float(delay(float(source.e_max), 1.0, 1.0, order, float(source.e_ref)))
-    return float(source.t_max - source.t_min) / abs(lever)
-
-
-def _sinh_grid(half_width: float, num: int, concentration: float) -> jax.Array:
-    """Symmetric grid on [−w, w], dense near 0: x = w sinh(c u)/sinh(c), u uniform in [−1, 1]."""
-    u = np.linspace(-1.0, 1.0, num)
-    return jnp.asarray(half_width * np.sinh(concentration * u) / np.sinh(concentration))
-
-
 def mu_grid(source: SourceCard | SourceModel, order: int, num: int = _GRID_POINTS,
             span: float = _GRID_SPAN, concentration: float = _GRID_CONCENTRATION) -> jax.Array:
     """Scan grid in μ for one source: ±span × :func:`mu_range`, dense near μ = 0."""
-    return _sinh_grid(span * mu_range(source, order), num, concentration)
+    return sinh_grid(span * mu_range(source, order), num, concentration)
 
 
 def source_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array,
@@ -125,7 +113,7 @@ def lambda_grid(sources: Sequence[SourceCard | SourceModel], kappas: Sequence[fl
               zip(sources, kappas, strict=True) if float(k) != 0.0]
     if not widths:
         raise ValueError("κ_* = 0 for every source: the data cannot constrain λ")
-    return _sinh_grid(min(widths), num, concentration)
+    return sinh_grid(min(widths), num, concentration)
 
 
 # One compiled function per (data shapes, source structure, order): repeated calls reuse it.
@@ -279,21 +267,6 @@ def _as_numpy(res: ProfileResult) -> dict[str, np.ndarray]:
             "at_edge": np.asarray(res.at_edge)}
 
 
-def _chunked(fn, args: tuple, num: int, chunk_size: int):
-    """Apply a jitted, vmapped ``fn`` to leading-axis chunks of ``args`` and concatenate."""
-    outs = []
-    for start in range(0, num, chunk_size):
-        stop = min(start + chunk_size, num)
-        sl = jax.tree_util.tree_map(lambda x, a=start, b=stop: x[a:b], args)
-        if stop - start < chunk_size:  # pad the last chunk: one compiled shape for all chunks
-            pad = chunk_size - (stop - start)
-            sl = jax.tree_util.tree_map(
-                lambda x, p=pad: jnp.concatenate([x, jnp.repeat(x[-1:], p, axis=0)]), sl)
-        out = fn(*sl)
-        outs.append(jax.tree_util.tree_map(lambda x, n=stop - start: np.asarray(x)[:n], out))
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
-
-
 def source_grid_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array
                         ) -> tuple[jax.Array, jax.Array]:
     """L_S and dL_S/dμ of one source on a μ grid (exact, forward mode). Vmappable."""
@@ -353,7 +326,7 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
                        concentration=concentration)
         model = src_cards[s].model()
         fn = jax.jit(jax.vmap(lambda d, m=model, g=grid: source_grid_profile(d, m, order, g)))
-        v, d = _chunked(fn, (data,), nums[s], chunk_size)
+        v, d = chunked(fn, (data,), nums[s], chunk_size)
         grids[s], values[s], derivs[s] = grid, jnp.asarray(v), jnp.asarray(d)
 
     per_source: dict[str, dict[str, dict[str, np.ndarray]]] = {}

@@ -85,7 +85,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jaxtools import as_key
+from bayeslag._internal.jsonio import dumps, provenance, write_json, write_provenance
 from bayeslag.cards import DispersionCard, load
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import LagModel, ModelData, build_model
@@ -273,15 +275,6 @@ def default_chain_method(num_chains: int) -> str:
     return "sequential"
 
 
-def _as_key(rng_key: Any) -> jax.Array:
-    if isinstance(rng_key, int | np.integer) and not isinstance(rng_key, bool):
-        return jax.random.key(int(rng_key))
-    dtype = getattr(rng_key, "dtype", None)
-    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
-        return rng_key
-    return jax.random.wrap_key_data(jnp.asarray(rng_key, dtype=jnp.uint32))
-
-
 def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: Any,
            num_warmup: int = 1000, num_samples: int = 1000, num_chains: int = 4,
            chain_method: str | None = None, progress: bool = False,
@@ -350,7 +343,7 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
     config = SamplerConfig(int(num_warmup), int(num_samples), int(num_chains), method,
                            float(target_accept_prob), int(max_tree_depth), bool(dense_mass),
                            bool(progress), bool(forward_mode))
-    key = _as_key(rng_key)
+    key = as_key(rng_key)
     k_chains, k_sign = jax.random.split(jax.random.fold_in(key, 0))
     compiled = _compiled(model, config, data)
     keys = jax.random.split(k_chains, num_chains)
@@ -410,7 +403,7 @@ def sample_batch(model: LagModel, datas: Sequence[ModelData], *, rng_key: Any,
     config = SamplerConfig(int(num_warmup), int(num_samples), 1, "sequential",
                            float(target_accept_prob), int(max_tree_depth), bool(dense_mass),
                            False, bool(forward_mode))
-    key = _as_key(rng_key)
+    key = as_key(rng_key)
     k_chains, k_sign = jax.random.split(jax.random.fold_in(key, 0))
     compiled = _compiled(model, config, datas[0])
     samples, stats, valid = compiled.run_batch(jax.random.split(k_chains, len(datas)), datas)
@@ -439,17 +432,7 @@ def _draw_sign(samples: dict[str, np.ndarray], key: jax.Array) -> None:
 def _jsonable(value: Any) -> Any:
     if isinstance(value, str | int | float | bool | np.integer | np.floating):
         return value
-    return json.dumps(value, default=_json_default)
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.integer | np.floating | np.bool_):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+    return dumps(value)
 
 
 def _datatree(model: LagModel, data: ModelData, samples: dict, stats: dict,
@@ -525,10 +508,9 @@ def _datatree(model: LagModel, data: ModelData, samples: dict, stats: dict,
     coords["event_all"] = np.arange(sum(counts))
 
     root_attrs = {
-        "model": json.dumps(model.describe(), default=_json_default),
-        "dispersion_card": json.dumps(_card_record(model.card), default=_json_default),
-        "source_cards": json.dumps([_source_record(s) for s in model.sources],
-                                   default=_json_default),
+        "model": dumps(model.describe()),
+        "dispersion_card": dumps(_card_record(model.card)),
+        "source_cards": dumps([_source_record(s) for s in model.sources]),
         "sampler": json.dumps(asdict(config)),
         "sampling_wall_time_s": float(wall),
         "log_likelihood_per": per,
@@ -928,7 +910,6 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     dict
         The summary.
     """
-    from bayeslag.provenance import provenance
 
     require_x64()
     out = Path(out_dir)
@@ -955,15 +936,13 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
                                    "accepted_failed_diagnostics": bool(accept_failed_diagnostics),
                                    "posterior_file": "posterior.nc"})
     write_posterior(dt, out / "posterior.nc")
-    (out / "provenance.json").write_text(json.dumps(record, indent=2, default=_json_default)
-                                         + "\n")
+    write_provenance(out / "provenance.json", record=record)
     if dashboard:
         from bayeslag.dashboard import write_dashboard
 
         files = write_dashboard(dt, summary, out)
         summary["dashboard"] = {k: Path(v).name for k, v in files.items()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default)
-                                      + "\n")
+    write_json(out / "summary.json", summary)
     return summary
 
 
@@ -1047,7 +1026,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                       cosmo=_cosmology(args), chain_method=args.chain_method,
                       pointwise=args.pointwise, dashboard=not args.no_dashboard)
     if args.json:
-        print(json.dumps(summary, default=_json_default))
+        print(dumps(summary))
     else:
         _print_summary(summary, Path(args.out))
     if not summary["diagnostics_ok"]:

@@ -157,6 +157,16 @@ def _gl(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.polynomial.legendre.leggauss(n)
 
 
+def mu_range(source: Any, order: int) -> float:
+    """The lag μ = λκ [s TeV^-I] that moves the highest-energy photons by one window length.
+
+    ``source`` is a source card or model (anything with ``t_min``, ``t_max``, ``e_max`` and
+    ``e_ref``); this is the scale of the frequentist scan and of the default λ prior.
+    """
+    lever = float(delay(float(source.e_max), 1.0, 1.0, order, float(source.e_ref)))
+    return float(source.t_max - source.t_min) / abs(lever)
+
+
 def signal_normalisation(mu: jax.Array, source: SourceModel, order: int,
                          nodes_per_panel: int = _NODES_PER_PANEL) -> jax.Array:
     """N_s(μ) = ∫∫_window Γ_s(E) C(t − Δt(E)) dt dE with μ = λ κ_*(z) [s TeV^-I].

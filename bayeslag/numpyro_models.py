@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -57,10 +57,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
 from bayeslag.cards import DispersionCard, load
 from bayeslag.likelihood import (
     EventData,
+    mu_range,
     neg2_log_likelihood_mu,
     per_event_log_density,
     profile_function,
@@ -68,7 +69,6 @@ from bayeslag.likelihood import (
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     Cosmology,
-    delay,
     hubble_rate,
     kappa_basis,
 )
@@ -200,12 +200,6 @@ def _apply_field(model: SourceModel, card: SourceCard, name: str, value: Any) ->
     return model._replace(background_spectra=tuple(spectra))
 
 
-def _mu_range(card: SourceCard, order: int) -> float:
-    """λκ [s TeV^-I] that moves the highest-energy photons by one window length."""
-    lever = float(delay(card.e_max, 1.0, 1.0, order, card.e_ref))
-    return (card.t_max - card.t_min) / abs(lever)
-
-
 def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
                          cosmo: Cosmology = DEFAULT_COSMOLOGY, span: float = 4.0) -> Prior:
     """Uniform λ prior on ±span × the lag that moves the highest-energy photons of the most
@@ -213,7 +207,7 @@ def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
     only, not from the data)."""
     offset, basis = kappa_basis(jnp.asarray([s.redshift for s in sources]), card, cosmo)
     kappa = np.asarray(offset + basis @ jnp.asarray(card.defaults, dtype=jnp.float64))
-    widths = [span * _mu_range(s, card.order) / abs(float(k))
+    widths = [span * mu_range(s, card.order) / abs(float(k))
               for s, k in zip(sources, kappa, strict=True) if float(k) != 0.0]
     if not widths:
         raise ValueError(f"κ_* = 0 for every source under {card.name}: give a λ prior")
@@ -549,11 +543,9 @@ class LagModel:
         batched = jnp.ndim(data.kappa_offset) == 2
         if not batched and lam.size > 0:
             # κ_* as an argument: one compilation per source set, order and fixed nuisance
-            # values (and λ shape), shared by every card (bayeslag.evidence keeps the cache)
-            from bayeslag.evidence import _lambda_grid_function
-
+            # values (and λ shape), shared by every card (:func:`lambda_grid_function`)
             kappas = self.kappas({}, data)
-            fn = _lambda_grid_function(self)
+            fn = lambda_grid_function(self)
             return np.asarray(fn(lam.reshape(-1), kappas, data)).reshape(lam.shape)
         key = ("lambda_grid", lam.shape, batched)
         fn = self._pointwise_cache.get(key)
@@ -622,6 +614,60 @@ class LagModel:
         if per == "source":
             return [np.asarray(r) for r in result]
         return [np.asarray(r)[:, m] for r, m in zip(result, masks, strict=True)]
+
+
+# ----------------------------------------------------------------------------------------------
+# λ-only likelihood functions shared by every card (κ_* an argument)
+
+# One compiled function per source set, order, cosmology and fixed nuisance values (and shapes).
+_LAMBDA_FUNCTIONS: dict[Any, Callable] = {}
+
+
+def lambda_grid_function(model: LagModel) -> Callable:
+    """Jitted (λ array, κ_* per source, data) ↦ Σ_S log L_S(λ κ_S) of a λ-only model, the same
+    sum as :meth:`LagModel.lambda_log_likelihood` but with κ_* an argument: one compilation
+    per source set, order and fixed nuisance values (and shapes), shared by every card."""
+    key = (model.sources, model.order, model.cosmo,
+           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
+    fn = _LAMBDA_FUNCTIONS.get(key)
+    if fn is None:
+        models = model.source_models({})
+
+        def grid(lam, kappas, data):
+            return jax.lax.map(lambda x: model.log_likelihood(x, kappas, models, data), lam,
+                               batch_size=min(16, lam.shape[0]))
+
+        fn = jax.jit(grid)
+        _LAMBDA_FUNCTIONS[key] = fn
+    return fn
+
+
+def lambda_fgh_function(model: LagModel) -> Callable:
+    """Jitted (x, κ_*, data) ↦ (ℓ, ℓ', ℓ'') of the log-likelihood of a λ-only model in its
+    sampled coordinate (λ, or log10 Λ with the two signs summed), shared by the cards as in
+    :func:`lambda_grid_function`."""
+    key = ("fgh", model.sources, model.order, model.cosmo, model.sign_marginalised,
+           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
+    fn = _LAMBDA_FUNCTIONS.get(key)
+    if fn is None:
+        models = model.source_models({})
+        sign = model.sign_marginalised
+
+        def ll(x, kappas, data):
+            if sign:
+                lam_abs = model.lam_abs_from_log10_scale(x)
+                a = model.log_likelihood(lam_abs, kappas, models, data)
+                b = model.log_likelihood(-lam_abs, kappas, models, data)
+                return jnp.logaddexp(a, b) - math.log(2.0)
+            return model.log_likelihood(x, kappas, models, data)
+
+        def fgh(x, kappas, data):
+            f = lambda y: ll(y, kappas, data)  # noqa: E731
+            return f(x), jax.grad(f)(x), jax.grad(jax.grad(f))(x)
+
+        fn = jax.jit(fgh)
+        _LAMBDA_FUNCTIONS[key] = fn
+    return fn
 
 
 def build_model(dispersion_card: DispersionCard | str | Path,

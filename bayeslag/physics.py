@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
 from bayeslag.cards import DispersionCard
 
 __all__ = [

@@ -12,11 +12,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from bayeslag.cards import load
+from bayeslag.cards import PAPER_MODELS, load
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, kappa_star
 
 #: The six models the paper analyses (arXiv:2412.16048, sec. II.C and Fig. 1).
-PAPER_MODELS = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
 
 _STYLE = {
     "JP": dict(color="C0", ls="-"),

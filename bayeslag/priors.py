@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from bayeslag._toml import CardError, read_toml
+from bayeslag._internal.toml import CardError, read_toml
 
 __all__ = [
     "DISTRIBUTIONS",

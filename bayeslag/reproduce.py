@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from bayeslag._internal.jsonio import to_plain
 from bayeslag._report import markdown_to_html
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
 
@@ -528,8 +529,8 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
 
     Returns a dict with ``checks``, ``files`` and ``timings``.
     """
+    from bayeslag._internal.jsonio import provenance, write_provenance
     from bayeslag.plots import PAPER_MODELS, plot_kappa
-    from bayeslag.provenance import provenance
     from bayeslag.study import PAPER_SOURCES, StudyConfig, aggregate, run_study, write_tables
 
     out = Path(out_dir)
@@ -574,7 +575,7 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     (out / "tables" / "checks.json").write_text(json.dumps(checks, indent=1,
                                                            default=str) + "\n")
     timings["figures_and_tables_s"] = round(time.perf_counter() - t1, 2)
-    (out / "provenance.json").write_text(json.dumps(record, indent=1, default=str) + "\n")
+    write_provenance(out / "provenance.json", record=to_plain(record))
     md = _report(tables, checks, figures, record, timings)
     (out / "report.md").write_text(md)
     (out / "report.html").write_text(markdown_to_html(md, "bayeslag reproduce"))

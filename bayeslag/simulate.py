@@ -52,10 +52,11 @@ import numpy as np
 from scipy import stats
 
 from bayeslag import cards
-from bayeslag._config import require_x64
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jaxtools import as_key, int_seed
 from bayeslag.cards import DispersionCard
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, delay, kappa_star
-from bayeslag.sources import SourceCard, SourceModel, _choose, load_source
+from bayeslag.sources import SourceCard, SourceModel, choose, load_source
 
 __all__ = ["SimulatedBatch", "emission_window", "signal_acceptance", "simulate"]
 
@@ -137,7 +138,7 @@ def _realisation(key: jax.Array, count: jax.Array, attempt: jax.Array, model: So
     if model.background_spectra:
         fractions = jnp.concatenate([model.signal_fraction[None],
                                      jnp.asarray(model.background_fractions).reshape(-1)])
-        label = _choose(jax.random.fold_in(key, _STREAM_LABEL), fractions,
+        label = choose(jax.random.fold_in(key, _STREAM_LABEL), fractions,
                         (num_slots,)).astype(jnp.int32)
     else:  # signal only: no draw needed
         label = jnp.zeros((num_slots,), jnp.int32)
@@ -256,20 +257,6 @@ def _batch_size(num_realizations: int, elements_per_realisation: int) -> int | N
     if jax.default_backend() == "cpu":
         return None
     return max(1, min(num_realizations, _CHUNK_ELEMENTS // max(elements_per_realisation, 1)))
-
-
-def _as_key(rng_key: Any) -> tuple[jax.Array, int | None]:
-    """A typed PRNG key (and the int seed, if one was given)."""
-    if isinstance(rng_key, int | np.integer) and not isinstance(rng_key, bool):
-        return jax.random.key(int(rng_key)), int(rng_key)
-    dtype = getattr(rng_key, "dtype", None)
-    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
-        key = rng_key
-    else:  # raw uint32 key data, e.g. from jax.random.PRNGKey
-        key = jax.random.wrap_key_data(jnp.asarray(rng_key, dtype=jnp.uint32))
-    if key.shape != ():
-        raise ValueError(f"rng_key must be one key or an int seed, got shape {key.shape}")
-    return key, None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -444,7 +431,9 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
     mean_events = boost * card.num_events
     num_events = max(1, round(mean_events))
 
-    key, seed = _as_key(rng_key)
+    key, seed = as_key(rng_key), int_seed(rng_key)
+    if key.shape != ():
+        raise ValueError(f"rng_key must be one key or an int seed, got shape {key.shape}")
     keys = _realisation_keys(key, jnp.arange(num_realizations))
     if mode == "fixed":
         counts = np.full(num_realizations, num_events, dtype=np.int32)

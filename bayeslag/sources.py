@@ -44,7 +44,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr, ndtri
 
-from bayeslag._toml import (
+from bayeslag._internal import registry
+from bayeslag._internal.toml import (
     CardError,
     as_float,
     check_keys,
@@ -54,7 +55,6 @@ from bayeslag._toml import (
     get_str,
     read_toml,
 )
-from bayeslag.cards import _canonical_names, _looks_like_path, _lookup
 
 __all__ = [
     "AsymmetricGaussianPulses",
@@ -144,7 +144,7 @@ def _uniform(key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
     return jax.random.uniform(key, shape, dtype=jnp.float64)
 
 
-def _choose(key: jax.Array, weights: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+def choose(key: jax.Array, weights: jax.Array, shape: tuple[int, ...]) -> jax.Array:
     """Indices drawn ∝ ``weights`` (non-negative, 1-D) with one uniform per draw.
 
     Zero weights are never chosen. For few categories a broadcast comparison is several times
@@ -195,7 +195,7 @@ def _sample_gaussian_pieces(key: jax.Array, shape: tuple[int, ...], centers: jax
     """Draw from a mixture of truncated Gaussian pieces: a piece ∝ its mass, then inside it."""
     k_piece, k_draw = jax.random.split(key)
     table = _TruncationTable.of(z_lo, z_hi)  # per piece: Φ is evaluated K times, not per draw
-    piece = _choose(k_piece, masses, shape)
+    piece = choose(k_piece, masses, shape)
     z = table.draw(_uniform(k_draw, shape), piece)
     return centers[piece] + sigmas[piece] * z
 
@@ -979,7 +979,7 @@ def _load_cached(path: str) -> SourceCard:
 
 def available_sources() -> list[str]:
     """Names of the built-in source cards, in a stable order (sorted by file name)."""
-    return _canonical_names("sources")
+    return registry.canonical_names("sources")
 
 
 def load_source(name_or_path: str | Path | SourceCard) -> SourceCard:
@@ -995,6 +995,6 @@ def load_source(name_or_path: str | Path | SourceCard) -> SourceCard:
     if isinstance(name_or_path, SourceCard):
         return name_or_path
     text = str(name_or_path)
-    if isinstance(name_or_path, Path) or _looks_like_path(text):
+    if isinstance(name_or_path, Path) or registry.looks_like_path(text):
         return _load_cached(str(Path(text).resolve()))
-    return _load_cached(str(_lookup("sources", text)))
+    return _load_cached(str(registry.lookup("sources", text)))

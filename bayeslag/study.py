@@ -81,8 +81,6 @@ import hashlib
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -94,13 +92,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayeslag._config import require_x64
-from bayeslag._rootfind import hermite_interpolant, profile_search
-from bayeslag.cards import load
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jaxtools import chunked, sinh_grid
+from bayeslag._internal.jsonio import atomic_open, atomic_savez, atomic_write_text, to_plain
+from bayeslag._internal.rootfind import hermite_interpolant, profile_search
+from bayeslag.cards import PAPER_MODELS, load
 from bayeslag.frequentist import (
     DELTA_95,
-    _chunked,
-    _sinh_grid,
     lambda_grid,
     lambda_result,
     mu_range,
@@ -135,7 +133,6 @@ __all__ = [
 ]
 
 #: The six lag-redshift cards the paper analyses.
-PAPER_MODELS = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
 #: The paper's four simulated sources, by redshift.
 PAPER_SOURCES = ("mkn501_magic2005", "pks2155_hess2006", "grb190114c_magic", "grb090510_lat")
 #: The paper's combinations (sec. IV.C); kept where all their sources are in the study.
@@ -490,7 +487,7 @@ def _analysis_specs(config: StudyConfig) -> list[dict[str, Any]]:
 def source_mu_grid(source: str, order: int, num: int, concentration: float) -> np.ndarray:
     """The study's μ grid of a source: ±4.05 × :func:`bayeslag.frequentist.mu_range`, sinh
     spacing [s TeV^-I]."""
-    return np.asarray(_sinh_grid(_MU_SPAN * mu_range(load_source(source), order), num,
+    return np.asarray(sinh_grid(_MU_SPAN * mu_range(load_source(source), order), num,
                                  concentration))
 
 
@@ -538,7 +535,7 @@ def grid_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
                           float(spec["grid_concentration"]))
     fn = _grid_fn(spec["source"], int(spec["order"]))
     g = jnp.asarray(grid)
-    values, derivs = _chunked(lambda d: fn(d, g), (data,), keep,
+    values, derivs = chunked(lambda d: fn(d, g), (data,), keep,
                               min(_INNER_BATCH, int(spec["num_simulated"])))
     t2 = time.perf_counter()
     return {"grid": grid, "values": np.asarray(values, dtype=np.float64),
@@ -653,45 +650,6 @@ def analysis_chunk(spec: Mapping[str, Any], grids: Mapping[str, Mapping[str, np.
 # files
 
 
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-@contextlib.contextmanager
-def _atomic_open(path: Path, mode: str) -> Iterator[Any]:
-    """Open a temporary file beside ``path`` for writing; on success it is fsynced and moved
-    onto ``path`` (``os.replace``), so ``path`` is either absent or complete; on failure the
-    temporary file is removed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.chmod(tmp, _umask_mode())  # mkstemp makes 0600; results are ordinary files
-    try:
-        with os.fdopen(fd, mode, **({} if "b" in mode else
-                                    {"encoding": "utf-8", "newline": ""})) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def _atomic_savez(path: Path, arrays: Mapping[str, Any]) -> None:
-    """Write an .npz atomically (:func:`_atomic_open`)."""
-    with _atomic_open(path, "wb") as fh:
-        np.savez(fh, **arrays)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write a text file atomically (:func:`_atomic_open`)."""
-    with _atomic_open(path, "w") as fh:
-        fh.write(text)
-
-
 def _chunk_path(out_dir: Path, stage: str, key: str) -> Path:
     return out_dir / "chunks" / stage / f"{key}.npz"
 
@@ -720,7 +678,7 @@ def _prepare_dir(config: StudyConfig, out_dir: Path) -> None:
                 f"{', '.join(diff) or 'hash'}: existing {old.get('hash')}, requested "
                 f"{config.hash}); use a new directory or the same configuration")
     else:
-        _atomic_write_text(path, json.dumps(mine, indent=2, sort_keys=True) + "\n")
+        atomic_write_text(path, json.dumps(mine, indent=2, sort_keys=True) + "\n")
     for stale in out_dir.glob("chunks/*/.*.tmp"):  # left by a killed run: never complete
         with contextlib.suppress(FileNotFoundError):
             stale.unlink()
@@ -858,7 +816,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
         for i, res in ex.map_unordered(grid_chunk, [(s,) for s in todo1]):
             sim_s += float(res["seconds"][0])
             grid_s += float(res["seconds"][1])
-            _atomic_savez(_chunk_path(out, "grid", todo1[i]["key"]),
+            atomic_savez(_chunk_path(out, "grid", todo1[i]["key"]),
                           {**res, "config_hash": np.asarray(h)})
             stage.update(work1[i])
             overall.update(work1[i])
@@ -874,7 +832,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
 
         for i, res in ex.map_unordered(analysis_chunk, _LazyArgs(todo2, args_of)):
             ana_s += float(res["seconds"][0])
-            _atomic_savez(_chunk_path(out, "analysis", todo2[i]["key"]),
+            atomic_savez(_chunk_path(out, "analysis", todo2[i]["key"]),
                           {**res, "config_hash": np.asarray(h)})
             stage.update(work2[i])
             overall.update(work2[i])
@@ -887,7 +845,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
                        "chunk_simulate_s": sim_s, "chunk_grid_s": grid_s,
                        "chunk_analysis_s": ana_s})
     timings["runs"].append(run_record)
-    _atomic_write_text(timings_path, json.dumps(timings, indent=2) + "\n")
+    atomic_write_text(timings_path, json.dumps(timings, indent=2) + "\n")
     return out
 
 
@@ -1061,12 +1019,6 @@ def aggregate(out_dir: str | Path) -> StudyTables:
                        per_realization=per, kappa=kappa)
 
 
-def _json_value(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") -> list[Path]:
     """Write ``<stem>_summary.csv``, ``<stem>_summary.json`` (rows, configuration, κ; NaN as
     null) and ``<stem>_per_realization.npz``; returns the paths."""
@@ -1076,7 +1028,7 @@ def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") 
     keys: list[str] = []
     for r in tables.rows:
         keys.extend(k for k in r if k not in keys)
-    with _atomic_open(csv_path, "w") as fh:
+    with atomic_open(csv_path, "w") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in tables.rows:
@@ -1084,8 +1036,9 @@ def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") 
                             repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     json_path = out / f"{stem}_summary.json"
     doc = {"config": tables.config, "kappa_star": tables.kappa,
-           "rows": [{k: _json_value(v) for k, v in r.items()} for r in tables.rows]}
-    _atomic_write_text(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+           "rows": [{k: to_plain(v, nonfinite_as_none=True) for k, v in r.items()}
+                    for r in tables.rows]}
+    atomic_write_text(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     npz_path = out / f"{stem}_per_realization.npz"
-    _atomic_savez(npz_path, tables.per_realization)
+    atomic_savez(npz_path, tables.per_realization)
     return [csv_path, json_path, npz_path]

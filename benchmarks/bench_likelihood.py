@@ -53,7 +53,8 @@ from _machine import cpu_model, load_average
 
 import bayeslag
 from bayeslag import frequentist as fq
-from bayeslag._rootfind import hermite_interpolant, profile_search
+from bayeslag._internal.jaxtools import chunked
+from bayeslag._internal.rootfind import hermite_interpolant, profile_search
 from bayeslag.cards import load as load_card
 from bayeslag.likelihood import (
     EventData,
@@ -294,7 +295,7 @@ def _study_breakdown(datas: dict, models: list[str], chunk_size: int, num: int) 
         with Timer() as tc:
             compiled = fn.lower(chunk).compile()
         with Timer() as tr:
-            v, d = fq._chunked(compiled, (data,), num, chunk_size)
+            v, d = chunked(compiled, (data,), num, chunk_size)
         grids[s], values[s], derivs[s] = grid, jnp.asarray(v), jnp.asarray(d)
         n_ev = int(np.shape(data.time)[1])
         stages[s] = {"events_per_realisation": n_ev, "grid_points": num_grid,

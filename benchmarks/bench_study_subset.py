@@ -42,12 +42,12 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import bayeslag  # noqa: E402
+from bayeslag._internal.jsonio import provenance  # noqa: E402
 from bayeslag.evidence import log_evidence  # noqa: E402
 from bayeslag.inference import sample  # noqa: E402
 from bayeslag.likelihood import EventData  # noqa: E402
 from bayeslag.numpyro_models import build_model  # noqa: E402
 from bayeslag.priors import Prior, PriorConfig  # noqa: E402
-from bayeslag.provenance import provenance  # noqa: E402
 from bayeslag.study import (  # noqa: E402
     StudyConfig,
     _grid_key,

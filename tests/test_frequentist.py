@@ -30,7 +30,7 @@ from scipy.optimize import brentq, minimize_scalar
 import bayeslag  # noqa: F401  (float64)
 from bayeslag import frequentist as fq
 from bayeslag import likelihood as lk
-from bayeslag._rootfind import profile_search
+from bayeslag._internal.rootfind import profile_search
 from bayeslag.cards import load
 from bayeslag.physics import kappa_star, scale_from_lambda
 from bayeslag.simulate import simulate

@@ -19,6 +19,7 @@ import pytest
 from scipy import integrate, special, stats
 
 import bayeslag.simulate as sim
+from bayeslag._internal.jaxtools import as_key
 from bayeslag.cards import load
 from bayeslag.physics import delay, kappa_star, lambda_planck
 from bayeslag.simulate import SimulatedBatch, simulate
@@ -389,7 +390,7 @@ def test_realisation_does_not_depend_on_batch_size():
     five = simulate(7, LAT, "JP", 10.0, num_realizations=5)
     assert np.array_equal(three.time, five.time[:3])
     assert np.array_equal(three.energy, five.energy[:3])
-    key, _ = sim._as_key(7)
+    key = as_key(7)
     keys = sim._realisation_keys(key, jnp.arange(4))
     model, counts = LAT.model(), jnp.full(4, 60, jnp.int32)
     args = (keys, counts, jnp.int32(0), model, jnp.float64(10.0), jnp.float64(1.0))

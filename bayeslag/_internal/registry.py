@@ -1,0 +1,78 @@
+"""Name and path lookup of the built-in TOML cards (dispersion models and sources).
+
+A card is found by its ``name`` (or one of its ``aliases``), case-insensitively, among the
+``*.toml`` files of ``models/<kind>/``; anything that looks like a path is a path.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+from bayeslag._internal.toml import CardError, read_toml
+
+__all__ = ["builtin_dirs", "canonical_names", "looks_like_path", "lookup", "registry"]
+
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
+
+
+def builtin_dirs(kind: str) -> list[Path]:
+    """Folders holding the built-in cards of one kind (``dispersion`` or ``sources``).
+
+    In a wheel the cards are shipped inside the package (``bayeslag/_builtin_models``); in a
+    source checkout or an editable install they are the repository's top-level ``models/``.
+    """
+    candidates = [_PACKAGE_DIR / "_builtin_models" / kind, _PACKAGE_DIR.parent / "models" / kind]
+    return [c for c in candidates if c.is_dir()]
+
+
+@functools.cache
+def registry(kind: str) -> dict[str, Path]:
+    """Map of every name and alias of the built-in cards of ``kind`` to its file."""
+    reg: dict[str, Path] = {}
+    for folder in builtin_dirs(kind):
+        for f in sorted(folder.glob("*.toml")):
+            data = read_toml(f)
+            name = data.get("name", f.stem)
+            if not isinstance(name, str):
+                raise CardError(f, "name", "expected a string")
+            reg.setdefault(name, f)
+            for alias in data.get("aliases", []) or []:
+                reg.setdefault(str(alias), f)
+        if reg:
+            break  # the first folder found wins: never mix a wheel's cards with a checkout's
+    return reg
+
+
+def canonical_names(kind: str) -> list[str]:
+    """The cards' own names (not their aliases), in a stable order (sorted by file name)."""
+    reg = registry(kind)
+    names = []
+    for name, f in reg.items():
+        if read_toml(f).get("name") == name:
+            names.append(name)
+    return names
+
+
+def looks_like_path(name: str) -> bool:
+    """Whether a ``--model``/``--source`` value is a file path rather than a card name."""
+    return name.endswith(".toml") or "/" in name or "\\" in name
+
+
+def lookup(kind: str, name: str) -> Path:
+    """The file of the built-in card ``name`` (exact, then case-insensitive match).
+
+    Raises
+    ------
+    KeyError
+        For an unknown name; the message lists the available names.
+    """
+    reg = registry(kind)
+    if name in reg:
+        return reg[name]
+    folded = {k.lower(): v for k, v in reg.items()}
+    if name.lower() in folded:
+        return folded[name.lower()]
+    raise KeyError(f"unknown {'model' if kind == 'dispersion' else 'source'} '{name}'; "
+                   f"available: {', '.join(canonical_names(kind))} "
+                   "(or give the path of a .toml card)")
