@@ -100,15 +100,24 @@ def _write_table(path: Path, columns: list[fits.Column], header: dict | None = N
 def test_events_module_imports_only_numpy_and_astropy():
     """Reference: the layer rule of DESIGN.md (events sits below physics: NumPy + astropy).
 
-    The module's top-level imports are read with ``ast`` (importing bayeslag itself pulls in
-    JAX through the package __init__, so sys.modules cannot tell)."""
-    tree = ast.parse((REPO_ROOT / "bayeslag" / "events.py").read_text())
+    The top-level imports of the package's modules are read with ``ast`` (importing bayeslag
+    itself pulls in JAX through the package __init__, so sys.modules cannot tell); of bayeslag
+    they may import only their siblings and ``bayeslag._internal``."""
     roots = set()
-    for node in tree.body:
-        if isinstance(node, ast.Import):
-            roots |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            roots.add(node.module.split(".")[0])
+    for path in sorted((REPO_ROOT / "bayeslag" / "events").glob("*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                if name.split(".")[0] == "bayeslag":
+                    assert name.startswith(("bayeslag.events.", "bayeslag._internal.")), (
+                        f"{path.name} imports {name}")
+                else:
+                    roots.add(name.split(".")[0])
     third_party = roots - {"__future__", "csv", "gzip", "io", "json", "math", "os", "re",
                            "warnings", "collections", "dataclasses", "pathlib", "typing"}
     assert third_party == {"numpy", "astropy"}

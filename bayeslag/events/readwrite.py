@@ -1,0 +1,247 @@
+"""The front doors to event files: :func:`read_events`, :func:`read_dl3_runs`, :func:`write_events`.
+
+The format is told from the extension (else from the content: FITS signature or text) and the
+work handed to the FITS or CSV module; every list read is validated. :func:`read_dl3_runs`
+concatenates several DL3 runs of one source on a common time reference, checking that they
+share it.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+from collections.abc import Iterable
+from dataclasses import replace
+from pathlib import Path
+from typing import Literal
+
+import astropy.units as u
+import numpy as np
+
+from bayeslag.events.container import SECONDS_PER_DAY, EventList, EventListError
+from bayeslag.events.csvio import read_csv, write_csv
+from bayeslag.events.fits import header_float, read_fits, write_fits
+from bayeslag.events.validation import OnBad, validate
+
+__all__ = ["read_dl3_runs", "read_events", "write_events"]
+
+_FITS_EXTENSIONS = (".fits", ".fit", ".fts", ".fits.gz", ".fit.gz", ".fts.gz")
+_CSV_EXTENSIONS = (".csv", ".csv.gz", ".tsv", ".tsv.gz", ".txt", ".txt.gz")
+
+
+# ----------------------------------------------------------------------------------------------
+# format detection
+
+
+def _detect_format(path: Path, fmt: str | None) -> str:
+    if fmt is not None:
+        key = fmt.lower()
+        aliases = {"fits": "fits", "dl3": "fits", "gadf": "fits", "ft1": "fits", "csv": "csv",
+                   "tsv": "csv", "txt": "csv"}
+        if key not in aliases:
+            raise EventListError(f"unknown format {fmt!r}; use one of fits, dl3, ft1, csv, tsv",
+                                 path=path)
+        return aliases[key]
+    name = path.name.lower()
+    if name.endswith(_FITS_EXTENSIONS):
+        return "fits"
+    if name.endswith(_CSV_EXTENSIONS):
+        return "csv"
+    with open(path, "rb") as fh:
+        head = fh.read(80)
+    if head[:2] == b"\x1f\x8b":
+        with gzip.open(path, "rb") as fh:
+            head = fh.read(80)
+    if head.startswith(b"SIMPLE  ="):
+        return "fits"
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError:
+        raise EventListError("cannot tell the format (not FITS, not text); pass format=",
+                             path=path) from None
+    return "csv"
+
+
+# ----------------------------------------------------------------------------------------------
+# front doors
+
+
+def read_events(path: str | os.PathLike[str], *, format: str | None = None,
+                time_unit: str | u.UnitBase | None = None,
+                energy_unit: str | u.UnitBase | None = None, hdu: str | int = "EVENTS",
+                on_bad: OnBad = "raise") -> EventList:
+    """Read an event list from a FITS (DL3, FT1, bayeslag) or CSV/TSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+    format : {'fits', 'dl3', 'ft1', 'csv', 'tsv'} or None
+        None: from the extension (.fits, .fit, .fts, .fits.gz, ...; .csv, .tsv, .txt, .csv.gz),
+        else from the content (FITS signature or text).
+    time_unit, energy_unit : str or astropy unit, optional
+        Units of the time and energy columns when the file gives none; one that contradicts
+        the file is an error. Times are converted to s, energies to TeV.
+    hdu : str or int
+        FITS table holding the events (``EVENTS``); ignored for CSV.
+    on_bad : {'raise', 'drop'}
+        What :func:`validate` does with NaN/inf/non-positive values (an empty file is always
+        an error).
+
+    Returns
+    -------
+    EventList
+        ``time`` in s relative to the file's reference (``TIME`` as stored: for DL3/FT1, s
+        since MJDREF), ``energy`` in TeV; ``meta.origin`` is the path.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"event file not found: {p}")
+    if _detect_format(p, format) == "fits":
+        events, _ = read_fits(p, hdu=hdu, time_unit=time_unit, energy_unit=energy_unit)
+    else:
+        events = read_csv(p, time_unit=time_unit, energy_unit=energy_unit)
+    return validate(events, on_bad=on_bad)
+
+
+def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
+                  time_origin: Literal["mjdref", "first"] = "mjdref",
+                  on_bad: OnBad = "raise") -> EventList:
+    """Concatenate several DL3 runs of one source into one EventList on a common time reference.
+
+    The runs must share MJDREF (within 1 µs), TIMESYS, TIMEZERO, OBJECT and RA_OBJ/DEC_OBJ
+    (within 1e-6 deg); anything else is an error naming the file. Runs are ordered by their
+    header TSTART (events keep their order within a run) and their OBS_IDs must differ.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+    time_origin : {'mjdref', 'first'}
+        ``'mjdref'`` (default): TIME as in the files, s since MJDREF, ``timeref_s = 0``;
+        lossless, and consistent with the files' GTIs and headers (float64 resolves 3e-8 s at
+        the ~2e8 s of H.E.S.S./Fermi mission times, far below any lag of interest).
+        ``'first'``: the first run's TSTART is subtracted (exactly, by Sterbenz's lemma for
+        times within a factor 2 of it) and recorded as ``meta.timeref_s``.
+    on_bad : {'raise', 'drop'}
+        Passed to :func:`validate` for each run.
+
+    Returns
+    -------
+    EventList
+        ``meta.obs_id`` is None (the run numbers are in ``meta.notes``).
+    """
+    if time_origin not in ("mjdref", "first"):
+        raise ValueError(f"time_origin must be 'mjdref' or 'first', got {time_origin!r}")
+    path_list = [Path(p) for p in paths]
+    if not path_list:
+        raise EventListError("no DL3 runs given")
+    runs = []
+    for p in path_list:
+        if not p.is_file():
+            raise FileNotFoundError(f"event file not found: {p}")
+        events, header = read_fits(p)
+        events = validate(events, on_bad=on_bad)
+        tstart = header_float(header, "TSTART", p)
+        runs.append((float(events.time.min()) if tstart is None else tstart, p, events))
+    runs.sort(key=lambda r: r[0])
+    first = runs[0][2].meta
+    seen: dict[int, Path] = {}
+    for _, p, ev in runs:
+        m = ev.meta
+        if (m.mjdref is None) != (first.mjdref is None) or (
+                m.mjdref is not None and first.mjdref is not None
+                and abs(m.mjdref - first.mjdref) * SECONDS_PER_DAY > 1e-6):
+            raise EventListError(f"MJDREF {m.mjdref!r} differs from {first.mjdref!r} of "
+                                 f"{runs[0][1]}; runs must share a time reference", path=p)
+        for name in ("timesys", "timeref_s", "source"):
+            if getattr(m, name) != getattr(first, name):
+                raise EventListError(f"{name} {getattr(m, name)!r} differs from "
+                                     f"{getattr(first, name)!r} of {runs[0][1]}", path=p)
+        for name in ("ra_obj", "dec_obj"):
+            a, b = getattr(m, name), getattr(first, name)
+            if (a is None) != (b is None) or (a is not None and abs(a - b) > 1e-6):
+                raise EventListError(f"{name.upper()} {a!r} differs from {b!r} of "
+                                     f"{runs[0][1]}; concatenate runs of one source only",
+                                     path=p)
+        if m.obs_id is not None:
+            if m.obs_id in seen:
+                raise EventListError(f"OBS_ID {m.obs_id} also in {seen[m.obs_id]}", path=p)
+            seen[m.obs_id] = p
+
+    lists = [r[2] for r in runs]
+
+    def concat(attr: str) -> np.ndarray | None:
+        values = [getattr(ev, attr) for ev in lists]
+        if all(v is None for v in values):
+            return None
+        if any(v is None for v in values):
+            missing = [str(r[1]) for r in runs if getattr(r[2], attr) is None]
+            raise EventListError(f"some runs have a {attr} column and {', '.join(missing)} "
+                                 "do not", column=attr)
+        return np.concatenate(values)
+
+    time = np.concatenate([ev.time for ev in lists])
+    timeref = first.timeref_s
+    notes = [f"concatenated {len(runs)} DL3 runs ordered by TSTART: OBS_ID "
+             f"{', '.join(str(ev.meta.obs_id) for ev in lists)} "
+             f"({', '.join(str(len(ev)) for ev in lists)} events)"]
+    if time_origin == "first":
+        t0 = runs[0][0]
+        time = time - t0
+        timeref = timeref + t0
+        notes.append(f"subtracted the first run's TSTART {t0!r} s from the times "
+                     "(meta.timeref_s)")
+    else:
+        notes.append("times in s since MJDREF, as in the files")
+    for _, _p, ev in runs:
+        notes.extend(f"run {ev.meta.obs_id}: {n}" for n in ev.meta.notes)
+    units: list[tuple[str, str]] = []
+    for ev in lists:
+        units.extend(pair for pair in ev.meta.units_found if pair not in units)
+    instruments = list(dict.fromkeys(ev.meta.instrument for ev in lists if ev.meta.instrument))
+    common = os.path.commonpath([str(p.resolve()) for p in path_list])
+    origin = (str(runs[0][1]) if len(runs) == 1 else
+              f"{common} ({len(runs)} DL3 runs: {runs[0][1].name} ... {runs[-1][1].name})")
+    meta = replace(first, instrument=", ".join(instruments), timeref_s=timeref, origin=origin,
+                   units_found=tuple(units), notes=tuple(notes),
+                   obs_id=first.obs_id if len(runs) == 1 else None)
+    return EventList(time=time, energy=np.concatenate([ev.energy for ev in lists]),
+                     mask=concat("mask"), weight=concat("weight"),
+                     realization=concat("realization"), meta=meta, ra=concat("ra"),
+                     dec=concat("dec"))
+
+
+# ----------------------------------------------------------------------------------------------
+# writing
+
+
+def write_events(events: EventList, path: str | os.PathLike[str], overwrite: bool = False, *,
+                 format: str | None = None) -> Path:
+    """Write an event list to FITS (GADF-style EVENTS table) or CSV/TSV, chosen by extension.
+
+    FITS: TIME [s] and ENERGY [TeV] as float64 (``D``), optional MASK (``L``), WEIGHT (``D``),
+    REALIZATION (``K``), RA/DEC [deg] (``D``); header MJDREFI/MJDREFF, TIMESYS, TIMEUNIT,
+    TIMEZERO (= ``meta.timeref_s``), OBJECT, INSTRUME, RA_OBJ, DEC_OBJ, OBS_ID,
+    HDUCLAS1 = 'EVENTS'; the notes as HISTORY cards. CSV: ``# key: value`` metadata lines,
+    a header ``time [s],energy [TeV],...`` and ``%.17g`` values. Both round-trip float64
+    exactly through :func:`read_events`. The data are written as given (no validation).
+
+    Returns
+    -------
+    Path
+        The path written.
+    """
+    p = Path(path)
+    if p.exists() and not overwrite:
+        raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
+    name = p.name.lower()
+    fmt = format.lower() if format else (
+        "fits" if name.endswith(_FITS_EXTENSIONS) else
+        "csv" if name.endswith(_CSV_EXTENSIONS) else None)
+    if fmt in ("fits", "dl3", "gadf"):
+        write_fits(events, p)
+    elif fmt in ("csv", "tsv", "txt"):
+        write_csv(events, p, "\t" if (fmt == "tsv" or ".tsv" in name) else ",")
+    else:
+        raise EventListError("cannot tell the output format from the extension (use .fits, "
+                             ".fits.gz, .csv or .tsv) or pass format=", path=p)
+    return p
