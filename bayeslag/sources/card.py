@@ -1,0 +1,293 @@
+"""Source cards on disk: TOML parsing and validation, built-in lookup and loading.
+
+:func:`load` takes a built-in name (case-insensitive) or a path and returns the parsed,
+validated and cached :class:`~bayeslag.sources.model.SourceCard`; :func:`load_file` parses
+any file, :func:`available` lists the built-in cards (``models/sources``), and
+:func:`source_model` goes straight to the pytree. A malformed card raises :class:`CardError`
+naming the file and the key. ``load_source``, ``load_source_file`` and ``available_sources``
+are the same functions under their older names.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import re
+from pathlib import Path
+from typing import Any
+
+from bayeslag._internal import registry
+from bayeslag._internal.toml import (
+    CardError,
+    as_float,
+    check_keys,
+    get_float,
+    get_int,
+    get_references,
+    get_str,
+    read_toml,
+)
+from bayeslag.sources.model import SourceCard, SourceModel
+from bayeslag.sources.spectra import PowerLaw, PowerLawCutoff
+from bayeslag.sources.templates import (
+    AsymmetricGaussianPulses,
+    GaussianPulses,
+    PowerLawDecay,
+    Tabulated,
+)
+
+__all__ = [
+    "CardError",
+    "available",
+    "available_sources",
+    "load",
+    "load_file",
+    "load_source",
+    "load_source_file",
+    "source_model",
+]
+
+_CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
+_TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
+             "note", "references", "aliases", "window", "signal", "backgrounds"}
+_TOP_REQUIRED = {"name", "redshift", "num_events", "window", "signal"}
+_WINDOW_KEYS = {"t_min", "t_max", "e_min", "e_max"}
+_SIGNAL_KEYS = {"template", "spectrum"}
+_BACKGROUND_KEYS = {"name", "fraction", "spectrum"}
+
+_TEMPLATE_KEYS: dict[str, tuple[str, ...]] = {
+    "gaussians": ("means", "sigmas", "amplitudes"),
+    "asymmetric_gaussians": ("peaks", "sigma_rise", "sigma_decay", "amplitudes"),
+    "power_law_decay": ("index", "t_start"),
+    "tabulated": ("edges", "heights"),
+}
+_SPECTRUM_KEYS: dict[str, tuple[str, ...]] = {
+    "power_law": ("index",),
+    "power_law_cutoff": ("index", "e_cut"),
+}
+
+
+def _get_table(path: Path, table: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+    if key not in table:
+        raise CardError(path, f"{where}{key}", "missing required table")
+    value = table[key]
+    if not isinstance(value, dict):
+        raise CardError(path, f"{where}{key}", f"expected a table [{where}{key}], got "
+                        f"{type(value).__name__}")
+    return value
+
+
+def _get_float_list(path: Path, table: dict[str, Any], key: str, where: str
+                    ) -> tuple[float, ...]:
+    value = table[key]
+    if not isinstance(value, list) or not value:
+        raise CardError(path, f"{where}{key}", "expected a non-empty array of numbers, got "
+                        f"{type(value).__name__} {value!r}")
+    return tuple(as_float(path, v, f"{where}{key}[{i}]") for i, v in enumerate(value))
+
+
+def _require_positive(path: Path, values: tuple[float, ...] | float, key: str,
+                      what: str = "positive") -> None:
+    vals = values if isinstance(values, tuple) else (values,)
+    for i, v in enumerate(vals):
+        if not v > 0.0:
+            suffix = f"[{i}]" if isinstance(values, tuple) else ""
+            raise CardError(path, f"{key}{suffix}", f"expected a {what} number, got {v!r}")
+
+
+def _get_kind(path: Path, table: dict[str, Any], where: str, kinds: dict[str, Any]) -> str:
+    kind = get_str(path, table, "kind", where, code_check=True)
+    if kind not in kinds:
+        raise CardError(path, f"{where}kind", f"unknown kind {kind!r}; expected one of "
+                        f"{', '.join(kinds)}")
+    return kind
+
+
+def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: float) -> Any:
+    where = "signal.template."
+    kind = _get_kind(path, table, where, _TEMPLATE_KEYS)
+    keys = _TEMPLATE_KEYS[kind]
+    check_keys(path, table, where, {"kind", *keys}, {"kind", *keys})
+    if kind == "power_law_decay":
+        index = get_float(path, table, "index", where)
+        t_start = get_float(path, table, "t_start", where)
+        _require_positive(path, t_start, f"{where}t_start")
+        if t_start >= t_max:
+            raise CardError(path, f"{where}t_start", f"the emission starts at {t_start} s, "
+                            f"after the window ends (t_max = {t_max} s)")
+        return PowerLawDecay(index=index, t_start=t_start)
+    lists = {k: _get_float_list(path, table, k, where) for k in keys}
+    if kind == "tabulated":
+        edges, heights = lists["edges"], lists["heights"]
+        if len(edges) != len(heights) + 1:
+            raise CardError(path, f"{where}heights", f"expected len(edges) − 1 = "
+                            f"{len(edges) - 1} heights, got {len(heights)}")
+        if any(b <= a for a, b in itertools.pairwise(edges)):
+            raise CardError(path, f"{where}edges", "expected strictly increasing edges")
+        if any(h < 0 for h in heights) or not any(h > 0 for h in heights):
+            raise CardError(path, f"{where}heights", "expected non-negative heights, "
+                            "at least one positive")
+        if edges[0] >= t_max or edges[-1] <= t_min:
+            raise CardError(path, f"{where}edges", f"the table [{edges[0]}, {edges[-1]}] s "
+                            f"does not overlap the window [{t_min}, {t_max}] s")
+        return Tabulated(edges=edges, heights=heights)
+    lengths = {k: len(v) for k, v in lists.items()}
+    if len(set(lengths.values())) != 1:
+        first = keys[0]
+        for k in keys[1:]:
+            if lengths[k] != lengths[first]:
+                raise CardError(path, f"{where}{k}", f"expected {lengths[first]} values (as "
+                                f"many as {first}), got {lengths[k]}")
+    for k in keys[1:]:  # widths and amplitudes; means/peaks may be any real
+        _require_positive(path, lists[k], f"{where}{k}")
+    if kind == "gaussians":
+        return GaussianPulses(means=lists["means"], sigmas=lists["sigmas"],
+                              amplitudes=lists["amplitudes"])
+    return AsymmetricGaussianPulses(peaks=lists["peaks"], sigma_rise=lists["sigma_rise"],
+                                    sigma_decay=lists["sigma_decay"],
+                                    amplitudes=lists["amplitudes"])
+
+
+def _parse_spectrum(path: Path, table: dict[str, Any], where: str, e_min: float,
+                    e_max: float) -> Any:
+    kind = _get_kind(path, table, where, _SPECTRUM_KEYS)
+    keys = _SPECTRUM_KEYS[kind]
+    check_keys(path, table, where, {"kind", *keys}, {"kind", *keys})
+    index = get_float(path, table, "index", where)
+    if kind == "power_law":
+        return PowerLaw(index=index, e_min=e_min, e_max=e_max)
+    e_cut = get_float(path, table, "e_cut", where)
+    _require_positive(path, e_cut, f"{where}e_cut")
+    return PowerLawCutoff(index=index, e_cut=e_cut, e_min=e_min, e_max=e_max)
+
+
+def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
+    check_keys(path, data, "", _TOP_KEYS, _TOP_REQUIRED)
+    name = get_str(path, data, "name")
+    if not _CARD_NAME.match(name):
+        raise CardError(path, "name", f"card name {name!r} must start with a letter and "
+                        "contain only letters, digits, '_', '-' and '.'")
+    redshift = get_float(path, data, "redshift")
+    if redshift < 0.0:
+        raise CardError(path, "redshift", f"expected a redshift >= 0, got {redshift}")
+    num_events = get_int(path, data, "num_events")
+    if num_events < 1:
+        raise CardError(path, "num_events", f"expected a positive integer, got {num_events}")
+    e_ref = get_float(path, data, "e_ref", default=0.0)
+    if e_ref < 0.0:
+        raise CardError(path, "e_ref", f"expected a reference energy >= 0 TeV, got {e_ref}")
+    approximate = data.get("approximate", False)
+    if not isinstance(approximate, bool):
+        raise CardError(path, "approximate", f"expected true or false, got {approximate!r}")
+
+    window = _get_table(path, data, "window", "")
+    check_keys(path, window, "window.", _WINDOW_KEYS, _WINDOW_KEYS)
+    t_min, t_max, e_min, e_max = (get_float(path, window, k, "window.")
+                                  for k in ("t_min", "t_max", "e_min", "e_max"))
+    if t_min >= t_max:
+        raise CardError(path, "window.t_max", f"expected t_max > t_min, got t_min = {t_min} s, "
+                        f"t_max = {t_max} s")
+    _require_positive(path, e_min, "window.e_min")
+    if e_min >= e_max:
+        raise CardError(path, "window.e_max", f"expected e_max > e_min, got e_min = {e_min} "
+                        f"TeV, e_max = {e_max} TeV")
+
+    signal = _get_table(path, data, "signal", "")
+    check_keys(path, signal, "signal.", _SIGNAL_KEYS, _SIGNAL_KEYS)
+    template = _parse_template(path, _get_table(path, signal, "template", "signal."),
+                               t_min, t_max)
+    spectrum = _parse_spectrum(path, _get_table(path, signal, "spectrum", "signal."),
+                               "signal.spectrum.", e_min, e_max)
+
+    raw_bgs = data.get("backgrounds", [])
+    if not isinstance(raw_bgs, list):
+        raise CardError(path, "backgrounds", "expected an array of tables [[backgrounds]]")
+    backgrounds: list[tuple[str, float, Any]] = []
+    for i, raw in enumerate(raw_bgs):
+        where = f"backgrounds[{i}]."
+        if not isinstance(raw, dict):
+            raise CardError(path, f"backgrounds[{i}]", "expected a table with keys name, "
+                            "fraction and [spectrum]")
+        check_keys(path, raw, where, _BACKGROUND_KEYS, _BACKGROUND_KEYS)
+        bg_name = get_str(path, raw, "name", where, code_check=True)
+        if bg_name in (b[0] for b in backgrounds):
+            raise CardError(path, f"{where}name", f"duplicate background name {bg_name!r}")
+        fraction = get_float(path, raw, "fraction", where)
+        if not 0.0 <= fraction < 1.0:
+            raise CardError(path, f"{where}fraction", f"expected a fraction in [0, 1), got "
+                            f"{fraction}")
+        bg_spec = _parse_spectrum(path, _get_table(path, raw, "spectrum", where),
+                                  f"{where}spectrum.", e_min, e_max)
+        backgrounds.append((bg_name, fraction, bg_spec))
+    total = sum(b[1] for b in backgrounds)
+    if total >= 1.0:
+        raise CardError(path, "backgrounds", f"background fractions sum to {total:g} >= 1; "
+                        "the signal fraction 1 − Σ fractions must be positive")
+
+    aliases = data.get("aliases", [])
+    if not isinstance(aliases, list) or not all(isinstance(a, str) for a in aliases):
+        raise CardError(path, "aliases", "expected a list of strings")
+    return SourceCard(
+        name=name,
+        title=get_str(path, data, "title", default=name),
+        instrument=get_str(path, data, "instrument", default="", code_check=True),
+        redshift=redshift,
+        t_min=t_min, t_max=t_max, e_min=e_min, e_max=e_max,
+        num_events=num_events,
+        e_ref=e_ref,
+        template=template,
+        spectrum=spectrum,
+        backgrounds=tuple(backgrounds),
+        references=get_references(path, data),
+        approximate=approximate,
+        note=get_str(path, data, "note", default=""),
+        path=str(path),
+        aliases=tuple(aliases),
+    )
+
+
+def load_file(path: str | Path) -> SourceCard:
+    """Parse and validate one source card file (anywhere on disk)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"source card file not found: {path}")
+    return _parse_source(path, read_toml(path))
+
+
+@functools.cache
+def _load_cached(path: str) -> SourceCard:
+    return load_file(path)
+
+
+def available() -> list[str]:
+    """Names of the built-in source cards, in a stable order (sorted by file name)."""
+    return registry.canonical_names("sources")
+
+
+def load(name_or_path: str | Path | SourceCard) -> SourceCard:
+    """Load a source card by built-in name (case-insensitive) or by file path.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name; the message lists the available names.
+    CardError
+        For a malformed card; the message names the file and the key.
+    """
+    if isinstance(name_or_path, SourceCard):
+        return name_or_path
+    text = str(name_or_path)
+    if isinstance(name_or_path, Path) or registry.looks_like_path(text):
+        return _load_cached(str(Path(text).resolve()))
+    return _load_cached(str(registry.lookup("sources", text)))
+
+
+def source_model(card: SourceCard | str | Path) -> SourceModel:
+    """The :class:`SourceModel` pytree of a card (object, built-in name or path)."""
+    return load(card).model()
+
+
+# the older names (same objects)
+load_source = load
+load_source_file = load_file
+available_sources = available
