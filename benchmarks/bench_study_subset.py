@@ -48,12 +48,8 @@ from bayeslag.inference import sample  # noqa: E402
 from bayeslag.likelihood import EventData  # noqa: E402
 from bayeslag.numpyro_models import build_model  # noqa: E402
 from bayeslag.priors import Prior, PriorConfig  # noqa: E402
-from bayeslag.study import (  # noqa: E402
-    StudyConfig,
-    _grid_key,
-    _prior_half_width,
-    chunk_specs,
-)
+from bayeslag.study import StudyConfig, chunk_specs  # noqa: E402
+from bayeslag.study.specs import grid_key, prior_half_width  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,14 +68,14 @@ def main(argv: list[str] | None = None) -> int:
     config = StudyConfig.from_dict(json.loads((args.study / "config.json").read_text()))
     per = np.load(args.study.parent / "tables" / "study_per_realization.npz")
     grid_specs, _ = chunk_specs(config)
-    wanted = _grid_key(args.statistics, args.injection, args.source, 0)
+    wanted = grid_key(args.statistics, args.injection, args.source, 0)
     spec = next(s for s in grid_specs if s["key"] == wanted)
     from bayeslag.study import chunk_events
 
     batch = chunk_events(spec)
     rows = []
     for model_name in args.models:
-        w = _prior_half_width(config, model_name, [args.source])
+        w = prior_half_width(config, model_name, [args.source])
         prior = PriorConfig(lam=Prior("uniform", {"low": -w, "high": w}, key="lambda"))
         model = build_model(model_name, [args.source], prior, cosmo=config.cosmology)
         key = f"{args.injection}/{args.statistics}/{args.source}/{model_name}"

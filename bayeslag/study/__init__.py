@@ -1,0 +1,118 @@
+"""The paper's simulation study as a chunked, resumable grid (arXiv:2412.16048 sec. III–IV).
+
+The study crosses sources × statistics ("standard": the cards' numbers of events, "boosted":
+``boost`` × more) × injections ("none": λ = 0, the limit study of Fig. 2; "injected": a lag
+``injected_lambda`` under ``injected_model``, by default JP at Λ = E_P with H0 = 73, i.e.
+λ = 34.62 s/TeV, for Figs. 3 and 4; the paper quotes 36 s/TeV, the H0 = 70 value) × blocks of
+``chunk_size`` realisations. Only λ is free; the nuisances are the cards' fixed values (the
+paper's set-up).
+
+Two stages, each cut into chunks that are written atomically as they finish:
+
+1. **grid** (one source × statistics × injection × block): simulate the block, then compute
+   each realisation's exact L_S(μ) = −2 ln L_S and dL_S/dμ on a fixed dense grid in
+   μ = λ κ_*(z) [s TeV^-I] (model-independent; :func:`bayeslag.frequentist.source_grid_profile`).
+   Stored: ``DIR/chunks/grid/<key>.npz`` with ``values`` and ``derivatives`` (R, n_mu) float64.
+2. **analysis** (statistics × injection × block, all sources): every card's results are derived
+   from the C¹ cubic Hermite interpolants H_S of those grids, L(λ) = Σ_S H_S(λ κ_S), for each
+   source and each combination (AGN = Mkn 501 + PKS 2155-304, GRB = GRB 190114C + GRB 090510,
+   all): the frequentist λ_min and the limits L(λ_lim) = L_min + 3.84 (as
+   :func:`bayeslag.frequentist.study_limits`), and the posterior of λ by quadrature — its 5 %
+   and 95 % quantiles (the one-sided credible limits of :func:`bayeslag.inference.lambda_summary`),
+   median and mean, and ln Z. Stored: ``DIR/chunks/analysis/<key>.npz``.
+
+:func:`aggregate` turns the analysis chunks into tables (:class:`StudyTables`): Λ limits
+[GeV, E_P] from both, ln B(reference vs card) = ln Z_ref − ln Z_card, and the likelihood-ratio
+discrimination of the paper (sec. IV.C), Δ = L_card(λ_min) − L_ref(λ_min) with the significance
+sign(Δ) √|Δ| (positive: the reference card, JP, fits better), per realisation.
+
+Prior
+-----
+``prior="default"``: for each card and each source or combination, the uniform prior of
+:func:`bayeslag.numpyro_models.default_lambda_prior` — λ uniform on ±w, w = 4 × (the lag that
+moves the highest-energy photons of the most constraining source by one window length) /
+|κ_*| of that source, rounded to 3 significant figures; the same prior as ``bayeslag fit``.
+In μ of that source it is the same for every card, so for one source ln B is 0 up to the
+rounding (|ln B| < 0.005). A number instead gives one half-width [s TeV^-I] for all cards.
+
+Quadrature
+----------
+The combined posterior is narrow (boosted GRB 090510: σ_μ ≈ 1.7 s/TeV on a prior of ±124).
+Pass 1 evaluates L on ``quadrature_points`` uniform nodes over the prior; the region where the
+posterior exceeds e^-30 of its maximum (one node more on each side), joined with λ_min ± 8 ×
+the distances to the 95 % limits, gets ``quadrature_points`` new uniform nodes (pass 2). The
+density is integrated by the trapezoid rule, the CDF by the cumulative trapezoid and inverted
+linearly. The μ grids are sinh-spaced on ±4.05 × the lag that moves the highest-energy
+photons by one window (so that the default prior, ±4 × that up to rounding, lies inside), with
+65 points (concentration 8) for sources with more than 1000 observed events (the AGNs: broad
+likelihoods in μ; the grid costs ∝ events × points, and PKS 2155-304 dominates the study) and
+513 points (concentration 6) for the others (the GRBs: short, steep light curves give the
+narrowest likelihoods; GRB 190114C's template starts abruptly, so its L(μ) has many small steps
+and converges slowly). Measured interpolation errors of −2 ln L, max over the region
+L < L_min + 60 (within ±60 s/TeV of it), boosted, λ = 0 and the JP Planck lag (3 realisations
+each): PKS 2155-304 (65 points) ≤ 2.3e-3, Mkn 501 (65) ≤ 5.8e-3, GRB 090510 (513) ≤ 2.4e-4,
+GRB 190114C (513) ≤ 1.3e-2 (0.33 with 129 points at the injected lag). Posterior limits and
+ln Z against the exact likelihood: tests/test_study.py.
+
+Chunks, seeds and resuming
+--------------------------
+``DIR/config.json`` holds the configuration and its hash; a run on a directory made by another
+configuration raises :class:`StudyConfigMismatch`, and every chunk file carries the hash too.
+A chunk file is written to a temporary file in its directory and moved into place with
+``os.replace``, so it is either complete or absent; a restarted run skips finished chunks. The
+seed of a grid chunk is a hash of (seed, source, statistics, injection, block), independent of
+the execution order; the last block simulates a full ``chunk_size`` and keeps the first rows
+(simulate's realisation i depends only on the key and i), so all blocks share compiled shapes.
+The results depend on ``chunk_size`` (it is part of the configuration).
+
+Executors
+---------
+``"local"`` runs the chunks in this process; ``"dask"`` submits the same functions to a
+dask.distributed cluster (a ``LocalCluster`` of ``n_workers`` when no ``address`` is given).
+Workers only compute: the client process writes every file, so remote workers need no shared
+file system. Both give bit-identical files (tests/test_study.py).
+
+Submodules
+----------
+:mod:`~bayeslag.study.config` (:class:`StudyConfig`, constants, errors),
+:mod:`~bayeslag.study.specs` (chunk specifications and seeds), :mod:`~bayeslag.study.grids`
+(stage 1), :mod:`~bayeslag.study.analysis` (stage 2), :mod:`~bayeslag.study.store` (chunk files
+and the study directory), :mod:`~bayeslag.study.executors` (local and dask, progress),
+:mod:`~bayeslag.study.runner` (:func:`run_study`) and :mod:`~bayeslag.study.tables`
+(:func:`aggregate`, :func:`write_tables`).
+"""
+
+from bayeslag.cards import PAPER_MODELS
+from bayeslag.study.analysis import analysis_chunk
+from bayeslag.study.config import (
+    PAPER_COMBINATIONS,
+    PAPER_SOURCES,
+    STUDY_FORMAT,
+    StudyConfig,
+    StudyConfigMismatch,
+    StudyIncomplete,
+)
+from bayeslag.study.grids import chunk_events, grid_chunk, source_mu_grid
+from bayeslag.study.runner import run_study
+from bayeslag.study.specs import chunk_seed, chunk_specs
+from bayeslag.study.tables import StudyTables, aggregate, write_tables
+
+__all__ = [
+    "PAPER_COMBINATIONS",
+    "PAPER_MODELS",
+    "PAPER_SOURCES",
+    "STUDY_FORMAT",
+    "StudyConfig",
+    "StudyConfigMismatch",
+    "StudyIncomplete",
+    "StudyTables",
+    "aggregate",
+    "analysis_chunk",
+    "chunk_events",
+    "chunk_seed",
+    "chunk_specs",
+    "grid_chunk",
+    "run_study",
+    "source_mu_grid",
+    "write_tables",
+]

@@ -1,0 +1,195 @@
+"""The tables of a finished study (no JAX compilation: cheap): :func:`aggregate` turns the
+analysis chunks into :class:`StudyTables` (Λ limits, ln B against the reference card and the
+likelihood-ratio significance, per row and per realization), and :func:`write_tables` writes
+them as CSV, JSON and npz."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from bayeslag._internal.jsonio import atomic_open, atomic_savez, atomic_write_text, to_plain
+from bayeslag.physics import PLANCK_ENERGY_GEV, scale_from_lambda
+from bayeslag.study.config import StudyConfig, StudyConfigMismatch, StudyIncomplete
+from bayeslag.study.specs import analysis_key, kappas
+from bayeslag.study.store import chunk_path, load_chunk
+
+__all__ = ["StudyTables", "aggregate", "write_tables"]
+
+
+@dataclass(frozen=True)
+class StudyTables:
+    """What a study produced, ready for figures and reports.
+
+    Attributes
+    ----------
+    config : dict
+        The configuration (with its hash).
+    rows : list of dict
+        One row per (injection, statistics, data = source or combination, model): medians and
+        16/84 % percentiles over realisations of the frequentist and Bayesian λ limits and Λ
+        limits [GeV, E_P], λ_min, the posterior median, ln B(reference vs model) and the
+        likelihood-ratio significance. Keys are documented in :func:`aggregate`.
+    per_realization : dict
+        ``"<injection>/<statistics>/<data>/<model>/<quantity>"`` → array (R,).
+    kappa : dict
+        κ_*(z) per model and source.
+    """
+
+    config: dict[str, Any]
+    rows: list[dict[str, Any]]
+    per_realization: dict[str, np.ndarray] = field(repr=False)
+    kappa: dict[str, dict[str, float]]
+
+    def select(self, **where: Any) -> list[dict[str, Any]]:
+        """Rows whose fields equal the given values, e.g. ``select(model="JP", data="all")``."""
+        return [r for r in self.rows if all(r.get(k) == v for k, v in where.items())]
+
+
+def _band(x: np.ndarray) -> tuple[float, float, float, float]:
+    """16 %, 50 %, 84 % percentiles of the finite values and the non-finite fraction."""
+    x = np.asarray(x, dtype=np.float64)
+    finite = x[np.isfinite(x)]
+    if not finite.size:
+        return math.nan, math.nan, math.nan, 1.0
+    q = np.percentile(finite, [16, 50, 84])
+    return float(q[0]), float(q[1]), float(q[2]), float(1 - finite.size / x.size)
+
+
+def _scale(lam: np.ndarray, positive: bool, order: int, H0: float) -> np.ndarray:
+    """Λ [GeV] = (H0 |λ|)^(-1/I) where λ has the given sign; NaN elsewhere (no limit)."""
+    lam = np.asarray(lam, dtype=np.float64)
+    ok = np.isfinite(lam) & ((lam > 0) if positive else (lam < 0))
+    safe = np.where(ok, np.abs(lam), 1.0)
+    return np.where(ok, np.asarray(scale_from_lambda(jnp.asarray(safe), order, H0)), np.nan)
+
+
+def _load_all(out: Path, config: StudyConfig, stage: str, keys: Sequence[str]
+              ) -> list[dict[str, np.ndarray]]:
+    paths = [chunk_path(out, stage, k) for k in keys]
+    missing = [p for p in paths if not p.exists()]
+    if missing:
+        raise StudyIncomplete(f"{len(missing)} of {len(paths)} {stage} chunks missing in {out} "
+                              f"(first: {missing[0].name}); run run_study with the same "
+                              "configuration to finish it")
+    return [load_chunk(p, config.hash) for p in paths]
+
+
+def aggregate(out_dir: str | Path) -> StudyTables:
+    """Tables of a finished study directory (no JAX: cheap).
+
+    Row keys: ``injection``, ``statistics``, ``data`` (source or combination name), ``kind``
+    ("source" or "combination"), ``model``, ``num_realizations``, ``lambda_injected``; for each
+    quantity Q below ``Q_q16``, ``Q_median``, ``Q_q84`` and ``Q_unbounded_fraction`` (NaN or no
+    limit of that sign):
+
+    * frequentist: ``lambda_min``, ``lambda_lim_low``, ``lambda_lim_high`` [s TeV^-I],
+      ``Lambda_subluminal_GeV`` / ``_EP`` (from λ_lim,high > 0), ``Lambda_superluminal_GeV`` /
+      ``_EP`` (from λ_lim,low < 0);
+    * Bayesian: ``post_lower95``, ``post_upper95``, ``post_median`` [s TeV^-I],
+      ``Lambda_bayes_subluminal_GeV`` / ``_EP`` (95 % quantile > 0),
+      ``Lambda_bayes_superluminal_GeV`` / ``_EP`` (5 % quantile < 0), ``log_evidence``;
+    * against ``reference_model`` (JP): ``ln_B`` = ln Z_ref − ln Z_model (positive favours the
+      reference), ``lr_delta`` = L_model(λ_min) − L_ref(λ_min) in −2 ln L and
+      ``lr_significance`` = sign(Δ) √|Δ| [σ]; with ``lr_significance_ge3_fraction``,
+      ``lr_significance_ge5_fraction`` and ``ln_B_gt0_fraction``.
+    """
+    out = Path(out_dir)
+    cfg_path = out / "config.json"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path} not found: not a study directory")
+    stored = json.loads(cfg_path.read_text(encoding="utf-8"))
+    config = StudyConfig.from_dict(stored)
+    if config.hash != stored.get("hash"):
+        raise StudyConfigMismatch(f"{cfg_path}: stored hash {stored.get('hash')} does not match "
+                                  f"its configuration ({config.hash})")
+    order, H0 = config.order, config.H0
+    models = list(config.models)
+    ref = models.index(config.reference_model)
+    kappa = kappas(config)
+    rows: list[dict[str, Any]] = []
+    per: dict[str, np.ndarray] = {}
+    for stat, inj in config.datasets:
+        chunks = _load_all(out, config, "analysis",
+                           [analysis_key(stat, inj, b) for b in range(config.num_blocks)])
+        for name, members in config.groups:
+            res = {q: np.concatenate([c[f"{name}/{q}"] for c in chunks])
+                   for q in ("lambda_min", "lambda_lim_low", "lambda_lim_high", "neg2logL_min",
+                             "post_lower95", "post_median", "post_upper95", "post_mean",
+                             "log_evidence", "at_edge", "quad_edge_density")}
+            for j, m in enumerate(models):
+                q = {k: v[:, j] for k, v in res.items()}
+                q["Lambda_subluminal_GeV"] = _scale(q["lambda_lim_high"], True, order, H0)
+                q["Lambda_superluminal_GeV"] = _scale(q["lambda_lim_low"], False, order, H0)
+                q["Lambda_bayes_subluminal_GeV"] = _scale(q["post_upper95"], True, order, H0)
+                q["Lambda_bayes_superluminal_GeV"] = _scale(q["post_lower95"], False, order,
+                                                            H0)
+                for k in ("Lambda_subluminal", "Lambda_superluminal",
+                          "Lambda_bayes_subluminal", "Lambda_bayes_superluminal"):
+                    q[f"{k}_EP"] = q[f"{k}_GeV"] / PLANCK_ENERGY_GEV
+                q["ln_B"] = res["log_evidence"][:, ref] - q["log_evidence"]
+                q["lr_delta"] = q["neg2logL_min"] - res["neg2logL_min"][:, ref]
+                q["lr_significance"] = np.sign(q["lr_delta"]) * np.sqrt(np.abs(q["lr_delta"]))
+                row: dict[str, Any] = {
+                    "injection": inj, "statistics": stat, "data": name,
+                    "kind": "source" if len(members) == 1 else "combination",
+                    "sources": "+".join(members), "model": m,
+                    "num_realizations": int(q["lambda_min"].size),
+                    "lambda_injected": config.lambda_injected if inj == "injected" else 0.0,
+                    "injected_model": config.injected_model if inj == "injected" else "",
+                    "boost": 1.0 if stat == "standard" else config.boost,
+                }
+                for k in ("lambda_min", "lambda_lim_low", "lambda_lim_high",
+                          "Lambda_subluminal_GeV", "Lambda_superluminal_GeV",
+                          "Lambda_subluminal_EP", "Lambda_superluminal_EP",
+                          "post_lower95", "post_median", "post_upper95", "post_mean",
+                          "Lambda_bayes_subluminal_GeV", "Lambda_bayes_superluminal_GeV",
+                          "Lambda_bayes_subluminal_EP", "Lambda_bayes_superluminal_EP",
+                          "log_evidence", "ln_B", "lr_delta", "lr_significance"):
+                    lo, med, hi, unb = _band(q[k])
+                    row[f"{k}_q16"], row[f"{k}_median"], row[f"{k}_q84"] = lo, med, hi
+                    row[f"{k}_unbounded_fraction"] = unb
+                sig, lnb = q["lr_significance"], q["ln_B"]
+                row["lr_significance_ge3_fraction"] = float(np.mean(sig >= 3))
+                row["lr_significance_ge5_fraction"] = float(np.mean(sig >= 5))
+                row["ln_B_gt0_fraction"] = float(np.mean(lnb > 0))
+                row["minimum_at_edge_fraction"] = float(np.mean(q["at_edge"] > 0))
+                row["quadrature_edge_density_max"] = float(np.max(q["quad_edge_density"]))
+                rows.append(row)
+                for k, v in q.items():
+                    per[f"{inj}/{stat}/{name}/{m}/{k}"] = np.asarray(v)
+    return StudyTables(config={"hash": config.hash, **config.to_dict()}, rows=rows,
+                       per_realization=per, kappa=kappa)
+
+
+def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") -> list[Path]:
+    """Write ``<stem>_summary.csv``, ``<stem>_summary.json`` (rows, configuration, κ; NaN as
+    null) and ``<stem>_per_realization.npz``; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / f"{stem}_summary.csv"
+    keys: list[str] = []
+    for r in tables.rows:
+        keys.extend(k for k in r if k not in keys)
+    with atomic_open(csv_path, "w") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in tables.rows:
+            w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else
+                            repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    json_path = out / f"{stem}_summary.json"
+    doc = {"config": tables.config, "kappa_star": tables.kappa,
+           "rows": [{k: to_plain(v, nonfinite_as_none=True) for k, v in r.items()}
+                    for r in tables.rows]}
+    atomic_write_text(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    npz_path = out / f"{stem}_per_realization.npz"
+    atomic_savez(npz_path, tables.per_realization)
+    return [csv_path, json_path, npz_path]
