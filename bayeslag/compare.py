@@ -4,8 +4,9 @@ For one data set (one source or several combined) and a list of cards — the fi
 reference — :func:`compare_models` computes ln Z of every card with each requested estimator of
 :mod:`bayeslag.evidence` (``quadrature``, ``bridge``, ``nested``), the ln B matrix, ln B per
 source (quadrature, for λ-only models), a prior-sensitivity table and the Savage–Dickey
-cross-check against the no-lag model. :func:`write_report` writes the Markdown/HTML report,
-the JSON and CSV tables and the plots; :func:`result_json` is the object ``--json`` prints.
+cross-check against the no-lag model. :func:`result_json` is the object ``--json`` prints and
+:func:`full_json` everything the report shows; the report itself (Markdown/HTML, plots, tables)
+is :func:`bayeslag.report.write_comparison_report`.
 
 The prior
 ---------
@@ -33,11 +34,7 @@ The no-lag model
 
 from __future__ import annotations
 
-import argparse
-import csv
-import json
 import math
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,8 +44,7 @@ from typing import Any
 import numpy as np
 
 from bayeslag._internal.config import require_x64
-from bayeslag._internal.jsonio import to_plain, write_provenance
-from bayeslag._report import markdown_to_html
+from bayeslag._internal.jsonio import to_plain
 from bayeslag.cards import DispersionCard, load
 from bayeslag.likelihood import EventData
 from bayeslag.physics import DEFAULT_COSMOLOGY, PLANCK_ENERGY_GEV, Cosmology
@@ -59,12 +55,11 @@ __all__ = [
     "METHODS",
     "NO_LAG",
     "Comparison",
-    "add_compare_arguments",
-    "cmd_compare",
     "common_lambda_prior",
     "compare_models",
+    "full_json",
+    "reading_changes",
     "result_json",
-    "write_report",
 ]
 
 METHODS = ("quadrature", "bridge", "nested")
@@ -77,7 +72,7 @@ def _is_nolag(name: str) -> bool:
 
 @dataclass
 class Comparison:
-    """Everything :func:`write_report` shows.
+    """Everything the comparison report (:func:`bayeslag.report.write_comparison_report`) shows.
 
     Attributes
     ----------
@@ -432,7 +427,9 @@ def result_json(result: Comparison) -> dict[str, Any]:
     return {"reference": ref, "results": rows}
 
 
-def _full_json(result: Comparison) -> dict[str, Any]:
+def full_json(result: Comparison) -> dict[str, Any]:
+    """Everything the comparison report shows: :func:`result_json`, the ln B matrix, the
+    readings, ln B per source, the prior sensitivity, Savage–Dickey, details and config."""
     from bayeslag.evidence import equivalent_significance, jeffreys_reading
 
     out = result_json(result)
@@ -459,7 +456,7 @@ def _full_json(result: Comparison) -> dict[str, Any]:
                                "method": r.method} for m, r in row.items()}
                        for s, row in result.per_source.items()},
         "prior_sensitivity": result.sensitivity,
-        "conclusion_changes_with_prior": _changes(result),
+        "conclusion_changes_with_prior": reading_changes(result),
         "savage_dickey": result.savage_dickey,
         "details": {f"{m}/{meth}": _as_dict(getattr(r, "details", {}))
                     for (m, meth), r in result.evidence.items()},
@@ -468,7 +465,7 @@ def _full_json(result: Comparison) -> dict[str, Any]:
     return out
 
 
-def _changes(result: Comparison) -> dict[str, bool]:
+def reading_changes(result: Comparison) -> dict[str, bool]:
     """Per model: does the Jeffreys reading of ln B vs the reference change between priors?"""
     by_model: dict[str, set[str]] = {}
     for row in result.sensitivity:
@@ -476,236 +473,3 @@ def _changes(result: Comparison) -> dict[str, bool]:
             continue
         by_model.setdefault(row["model"], set()).add(row["reading"])
     return {m: len(r) > 1 for m, r in by_model.items()}
-
-
-def _fmt(x: Any, digits: int = 3) -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, float):
-        if not math.isfinite(x):
-            return str(x)
-        return f"{x:.{digits}f}" if abs(x) < 1e5 else f"{x:.4g}"
-    return str(x)
-
-
-def _markdown(result: Comparison, full: Mapping[str, Any], images: Mapping[str, str]) -> str:
-    ref = result.reference
-    lines = [f"# Model comparison: {', '.join(result.models)}", "",
-             f"Sources: {', '.join(result.sources)}. Reference model: **{ref}**. "
-             f"λ prior: {full['config']['lambda_prior']}.", "",
-             "## ln Z per estimator (combined data set)", "",
-             "| model | " + " | ".join(["exact", *result.methods]) + " |",
-             "|---|" + "---|" * (len(result.methods) + 1)]
-    for name in result.models:
-        cells = []
-        for method in ("exact", *result.methods):
-            r = result.evidence.get((name, method))
-            cells.append("" if r is None else
-                         f"{_fmt(float(r.log_evidence))} ± {_fmt(float(r.log_evidence_error))}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "## ln B matrix (row vs column; each model's first estimator of quadrature, "
-              "bridge, nested)", "", "| ln B | " + " | ".join(result.models) + " |",
-              "|---|" + "---|" * len(result.models)]
-    for a in result.models:
-        cells = [f"{_fmt(full['log_bayes_factor_matrix'][a][b]['log_bayes_factor'], 2)} ± "
-                 f"{_fmt(full['log_bayes_factor_matrix'][a][b]['error'], 2)}"
-                 for b in result.models]
-        lines.append(f"| {a} | " + " | ".join(cells) + " |")
-    lines += ["", "## Reading (Kass & Raftery 1995 scale; a convention, not a probability)", "",
-              "| comparison | ln B | reading | equivalent significance [σ] |", "|---|---|---|---|"]
-    for r in full["readings"]:
-        lines.append(f"| {ref} vs {r['favoured_vs']} | "
-                     f"{_fmt(r['log_bayes_factor_reference_vs_model'], 2)} ± "
-                     f"{_fmt(r['error'], 2)} | {r['reading']} | "
-                     f"{_fmt(r['equivalent_significance_sigma'], 2)} |")
-    if result.per_source:
-        lines += ["", "## ln B vs the reference per source (quadrature)", "",
-                  "| source | " + " | ".join(result.models[1:]) + " |",
-                  "|---|" + "---|" * (len(result.models) - 1)]
-        for src, row in result.per_source.items():
-            if ref not in row:
-                continue
-            cells = [_fmt(float(row[m].log_evidence) - float(row[ref].log_evidence), 2)
-                     if m in row else "" for m in result.models[1:]]
-            lines.append(f"| {src} | " + " | ".join(cells) + " |")
-    lines += ["", "## Prior sensitivity", "",
-              "| prior | model | method | ln Z | ln B vs reference | reading |",
-              "|---|---|---|---|---|---|"]
-    for row in result.sensitivity:
-        lines.append(f"| {row['prior']} | {row['model']} | {row['method']} | "
-                     f"{_fmt(row['log_evidence'])} ± {_fmt(row['log_evidence_error'])} | "
-                     f"{_fmt(row['log_bayes_factor_vs_reference'], 2)} | {row['reading']} |")
-    changed = [m for m, c in full["conclusion_changes_with_prior"].items() if c]
-    lines += ["", ("The reading changes with the prior for: " + ", ".join(changed) + "."
-                   if changed else "The reading does not change between these priors.")]
-    if result.savage_dickey:
-        lines += ["", "## Savage–Dickey cross-check (λ = 0 against λ ≠ 0)", "",
-                  "| model | " + " | ".join(sorted(next(iter(
-                      result.savage_dickey.values())).keys())) + " |"]
-        keys = sorted(next(iter(result.savage_dickey.values())).keys())
-        lines.append("|---|" + "---|" * len(keys))
-        for name, d in result.savage_dickey.items():
-            lines.append(f"| {name} | " + " | ".join(_fmt(d.get(k)) for k in keys) + " |")
-    notes = full["config"].get("notes") or []
-    if notes:
-        lines += ["", "Notes: " + "; ".join(notes) + "."]
-    lines += ["", "## Figures", ""]
-    for label, path in images.items():
-        lines.append(f"![{label}]({path})")
-    lines += ["", f"Configuration, versions and revision: `provenance.json`. Timings [s]: "
-              f"{json.dumps(full['config'].get('timings_s', {}))}", ""]
-    return "\n".join(lines)
-
-
-def _plots(result: Comparison, out: Path) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    images = {}
-    others = result.models[1:]
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    width = 0.8 / max(len(result.methods) + 1, 1)
-    for j, method in enumerate(("exact", *result.methods)):
-        xs, ys, es = [], [], []
-        for i, name in enumerate(others):
-            res = result.evidence.get((name, method))
-            ref = result.evidence.get((result.reference, method)) or result.evidence[
-                (result.reference, result.best_method(result.reference))]
-            if res is None:
-                continue
-            xs.append(i + (j - len(result.methods) / 2) * width)
-            ys.append(float(ref.log_evidence) - float(res.log_evidence))
-            es.append(math.hypot(float(ref.log_evidence_error), float(res.log_evidence_error)))
-        if xs:
-            ax.bar(xs, ys, width=width, yerr=es, label=method, capsize=2)
-    for level in (1.0, 3.0, 5.0):
-        ax.axhline(level, color="0.6", lw=0.7, ls="--")
-        ax.axhline(-level, color="0.6", lw=0.7, ls="--")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xticks(range(len(others)), others)
-    ax.set_ylabel(f"ln B({result.reference} vs model)")
-    ax.set_title("Bayes factors (dashed: |ln B| = 1, 3, 5)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "log_bayes_factors.png", dpi=120)
-    plt.close(fig)
-    images["ln B of the reference against each model"] = "log_bayes_factors.png"
-    if result.posteriors:
-        fig, ax = plt.subplots(figsize=(6.5, 3.6))
-        for name, (x, y) in result.posteriors.items():
-            ax.plot(x, y, label=name)
-        ax.set_xlabel("λ [s TeV$^{-I}$]")
-        ax.set_ylabel("posterior density")
-        ax.set_title("Posterior of λ under each card")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "lambda_posteriors.png", dpi=120)
-        plt.close(fig)
-        images["posterior of λ under each card"] = "lambda_posteriors.png"
-    return images
-
-
-def write_report(result: Comparison, out_dir: str | Path,
-                 command: Sequence[str] | None = None) -> dict[str, Path]:
-    """Write ``report.md``, ``report.html``, ``comparison.json`` (everything),
-    ``evidence.json`` (the ``--json`` object), ``evidence.csv``, ``prior_sensitivity.csv``,
-    the plots and ``provenance.json`` into ``out_dir``."""
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    full = _full_json(result)
-    images = _plots(result, out)
-    paths = {"comparison": out / "comparison.json", "evidence": out / "evidence.json",
-             "markdown": out / "report.md", "html": out / "report.html",
-             "evidence_csv": out / "evidence.csv", "sensitivity_csv": out / "prior_sensitivity.csv",
-             "provenance": out / "provenance.json"}
-    paths["comparison"].write_text(json.dumps(full, indent=2, default=to_plain) + "\n")
-    paths["evidence"].write_text(json.dumps(result_json(result), indent=2) + "\n")
-    with paths["evidence_csv"].open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["model", "method", "log_evidence",
-                                          "log_evidence_error", "log_bayes_factor_vs_reference"])
-        w.writeheader()
-        w.writerows(result_json(result)["results"])
-    with paths["sensitivity_csv"].open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(result.sensitivity[0]) if result.sensitivity
-                           else ["prior"])
-        w.writeheader()
-        w.writerows(result.sensitivity)
-    md = _markdown(result, full, images)
-    paths["markdown"].write_text(md)
-    paths["html"].write_text(markdown_to_html(md, f"bayeslag compare: {', '.join(result.models)}"))
-    write_provenance(paths["provenance"], list(command) if command is not None else None,
-                     to_plain(result.config))
-    for label, name in images.items():
-        paths[label] = out / name
-    return paths
-
-
-# ----------------------------------------------------------------------------------------------
-# CLI
-
-
-def add_compare_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``bayeslag compare``."""
-    p.add_argument("--events", action="append", metavar="PATH")
-    p.add_argument("--source", action="append", metavar="NAME|CARD.toml")
-    p.add_argument("--models", required=True, metavar="M1,M2,...",
-                   help="comma list of cards (the first is the reference); 'nolag' is λ = 0")
-    p.add_argument("--evidence", default="quadrature,bridge,nested", metavar="METHODS",
-                   help="comma list of quadrature, bridge, nested (default: all three)")
-    p.add_argument("--prior", metavar="FILE", default=None)
-    p.add_argument("--lambda-prior", metavar="SPEC", default=None,
-                   help="as in bayeslag fit; default: one uniform prior for all cards")
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-warmup", type=int, default=1000)
-    p.add_argument("--num-samples", type=int, default=1000)
-    p.add_argument("--num-chains", type=int, default=4)
-    p.add_argument("--num-live", type=int, default=500, help="nested-sampling live points")
-    p.add_argument("--no-per-source", action="store_true",
-                   help="skip the per-source ln B (quadrature)")
-    p.add_argument("--realization", type=int, default=None)
-    p.add_argument("--on-outside", choices=("raise", "drop"), default="raise")
-    p.add_argument("--time-unit", default=None)
-    p.add_argument("--energy-unit", default=None)
-    p.add_argument("--progress", action="store_true", help="NUTS progress bars")
-    p.add_argument("--H0", type=float, default=73.0)
-    p.add_argument("--Om0", type=float, default=0.315)
-    p.add_argument("--json", action="store_true",
-                   help='print one JSON object {"reference", "results": [...]}')
-    return p
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    """``bayeslag compare``."""
-    from bayeslag.cli import CLIError, _cosmology, _event_source_pairs
-    from bayeslag.inference import _set_host_devices
-
-    _set_host_devices(int(args.num_chains))
-    models = [m.strip() for m in str(args.models).split(",") if m.strip()]
-    methods = [m.strip().lower() for m in str(args.evidence).split(",") if m.strip()]
-    for name in ("num_warmup", "num_samples", "num_chains", "num_live"):
-        if getattr(args, name) < (0 if name == "num_warmup" else 1):
-            raise CLIError(f"--{name.replace('_', '-')} must be positive, got "
-                           f"{getattr(args, name)}")
-    pairs = _event_source_pairs(args)
-    result = compare_models(pairs, models, methods=methods, prior_file=args.prior,
-                            lambda_prior=args.lambda_prior, seed=args.seed,
-                            num_warmup=args.num_warmup, num_samples=args.num_samples,
-                            num_chains=args.num_chains, num_live=args.num_live,
-                            per_source=not args.no_per_source, progress=args.progress,
-                            cosmo=_cosmology(args))
-    paths = write_report(result, args.out, command=getattr(args, "_argv", sys.argv[1:]))
-    if args.json:
-        print(json.dumps(result_json(result)))
-    else:
-        full = _full_json(result)
-        print(f"reference {result.reference}; sources {', '.join(result.sources)}")
-        for r in full["readings"]:
-            print(f"  ln B({result.reference} vs {r['favoured_vs']}) = "
-                  f"{r['log_bayes_factor_reference_vs_model']:.3f} ± {r['error']:.3f}: "
-                  f"{r['reading']}")
-        print(f"  wrote {paths['markdown']}, {paths['html']}, {paths['evidence']}")
-    return 0

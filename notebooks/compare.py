@@ -32,9 +32,10 @@ from pathlib import Path
 from IPython.display import Image, Markdown, display
 
 import bayeslag
-from bayeslag.compare import compare_models, result_json, write_report
+from bayeslag.compare import compare_models, result_json
 from bayeslag.evidence import jeffreys_reading
 from bayeslag.likelihood import event_data
+from bayeslag.report import write_comparison_report
 from bayeslag.simulate import simulate
 from bayeslag.sources import load_source
 
@@ -78,12 +79,12 @@ for other in result.models[1:]:
 # %% [markdown]
 # ## The report
 #
-# `write_report` writes what `bayeslag compare --out DIR` writes: Markdown and HTML report,
-# JSON and CSV tables, the ln B plot and the posterior of λ under each card.
+# `write_comparison_report` writes what `bayeslag compare --out DIR` writes: Markdown and HTML
+# report, JSON and CSV tables, the ln B plot and the posterior of λ under each card.
 
 # %%
 out = Path(tempfile.mkdtemp(prefix="bayeslag_compare_"))
-paths = write_report(result, out)
+paths = write_comparison_report(result, out)
 print("wrote", ", ".join(sorted(p.name for p in paths.values())))
 display(Markdown(paths["markdown"].read_text()))
 display(Image(filename=str(out / "log_bayes_factors.png")))

@@ -34,11 +34,11 @@ import numpy as np
 from IPython.display import Image, display
 
 import bayeslag
-from bayeslag.dashboard import write_dashboard
-from bayeslag.inference import grid_posterior, sample, summarize
+from bayeslag.inference import fit_summary, grid_posterior, sample
 from bayeslag.likelihood import event_data
 from bayeslag.numpyro_models import build_model
 from bayeslag.priors import PriorConfig, parse_lambda_prior
+from bayeslag.report import write_dashboard
 from bayeslag.simulate import simulate
 from bayeslag.sources import load_source
 
@@ -73,7 +73,7 @@ fits, summaries = {}, {}
 for card in ("JP", "DSR1"):
     model = build_model(card, [SOURCE], prior)
     fits[card] = sample(model, model.data([events]), rng_key=1, **SETTINGS)
-    summaries[card] = summarize(fits[card])
+    summaries[card] = fit_summary(fits[card])
 
 rows = ["lambda_mean", "lambda_ci95", "lambda_upper95_subluminal",
         "lambda_lower95_superluminal", "Lambda_limit_subluminal_EP",

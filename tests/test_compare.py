@@ -11,7 +11,6 @@ antisymmetric and additive, the reference first, and bad input named.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -21,14 +20,9 @@ import pytest
 
 import bayeslag.likelihood as lk
 from bayeslag.cli import main
-from bayeslag.compare import (
-    add_compare_arguments,
-    cmd_compare,
-    compare_models,
-    result_json,
-    write_report,
-)
+from bayeslag.compare import compare_models, result_json
 from bayeslag.events import write_events
+from bayeslag.report import write_comparison_report
 from bayeslag.simulate import simulate
 from bayeslag.sources import load_source
 
@@ -110,7 +104,7 @@ def test_prior_sensitivity_and_savage_dickey(grb_result):
 
 
 def test_report_files_agree_with_the_result(grb_result, tmp_path):
-    paths = write_report(grb_result, tmp_path / "cmp")
+    paths = write_comparison_report(grb_result, tmp_path / "cmp")
     for key in ("markdown", "html", "evidence", "comparison", "evidence_csv",
                 "sensitivity_csv", "provenance"):
         assert paths[key].stat().st_size > 100, key
@@ -155,12 +149,9 @@ def test_cmd_compare_two_sources_json(tmp_path, capsys):
     mkn = simulate(42, MKN, "JP", 0.0).event_list(0)
     pg = write_events(grb, tmp_path / "grb.csv")
     pm = write_events(mkn, tmp_path / "mkn.csv")
-    parser = argparse.ArgumentParser()
-    add_compare_arguments(parser)
-    args = parser.parse_args(["--events", str(pg), "--source", GRB, "--events", str(pm),
-                              "--source", MKN, "--models", "JP,SpaM,nolag", "--evidence",
-                              "quadrature", "--out", str(tmp_path / "out"), "--json"])
-    assert cmd_compare(args) == 0
+    assert main(["compare", "--events", str(pg), "--source", GRB, "--events", str(pm),
+                 "--source", MKN, "--models", "JP,SpaM,nolag", "--evidence", "quadrature",
+                 "--out", str(tmp_path / "out"), "--json"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert len(out) == 1
     obj = json.loads(out[0])

@@ -12,7 +12,6 @@ is deterministic.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 
@@ -24,23 +23,22 @@ import xarray as xr
 
 import bayeslag  # noqa: F401  (float64)
 from bayeslag import likelihood as lk
+from bayeslag.cli import main
+from bayeslag.cli.fit import EXIT_DIAGNOSTICS_FAILED
 from bayeslag.events import write_events
 from bayeslag.inference import (
-    EXIT_DIAGNOSTICS_FAILED,
-    add_fit_arguments,
-    cmd_fit,
     diagnose,
+    fit_summary,
     grid_posterior,
     lambda_summary,
-    run_fit,
     sample,
-    summarize,
     write_posterior,
 )
 from bayeslag.numpyro_models import build_model
 from bayeslag.physics import PLANCK_ENERGY_GEV, scale_from_lambda
 from bayeslag.priors import PriorConfig, parse_lambda_prior, parse_priors
 from bayeslag.simulate import simulate
+from bayeslag.workflows import run_fit
 
 GRB = "grb090510_lat"
 MKN = "mkn501_magic2005"
@@ -87,7 +85,7 @@ def test_nuts_matches_dense_grid_normal_prior(grb):
     assert grid.weight.sum() == pytest.approx(1.0, abs=1e-12)
     sd = math.sqrt(np.sum(grid.weight * (grid.lam - grid.mean()) ** 2))
     assert np.diff(grid.lam).max() < sd / 100
-    summary = summarize(dt)
+    summary = fit_summary(dt)
     assert summary["diagnostics_ok"], summary["problems"]
 
 
@@ -112,7 +110,7 @@ def test_nuts_matches_dense_grid_loguniform_scale_prior(grb):
     assert abs(float(positive.mean()) - p_grid) <= NSIG * mcse
     p_rb = float((1.0 / (1.0 + np.exp(-dt.posterior.sign_log_odds))).mean())
     assert abs(p_rb - p_grid) <= NSIG * mcse
-    summary = summarize(dt)
+    summary = fit_summary(dt)
     assert summary["sign_marginalised"] and summary["diagnostics_ok"], summary["problems"]
     assert summary["lambda_fraction_positive"] == pytest.approx(float(positive.mean()))
 
@@ -206,12 +204,10 @@ def test_sample_rejects_bad_settings(grb):
 
 
 def _fit_args(tmp_path, path, *extra):
-    parser = argparse.ArgumentParser()
-    add_fit_arguments(parser)
-    return parser.parse_args(["--events", str(path), "--source", GRB, "--model", "JP",
-                              "--lambda-prior", "normal:0:40", "--out", str(tmp_path / "fit"),
-                              "--num-warmup", "150", "--num-samples", "100",
-                              "--num-chains", "2", "--no-progress", *extra])
+    return ["fit", "--events", str(path), "--source", GRB, "--model", "JP",
+            "--lambda-prior", "normal:0:40", "--out", str(tmp_path / "fit"),
+            "--num-warmup", "150", "--num-samples", "100", "--num-chains", "2",
+            "--no-progress", *extra]
 
 
 def test_cmd_fit_end_to_end(tmp_path, capsys):
@@ -220,7 +216,7 @@ def test_cmd_fit_end_to_end(tmp_path, capsys):
     --accept-failed-diagnostics (exit 0)."""
     batch = simulate(31, GRB, "JP", 6.0)
     path = write_events(batch.event_list(0), tmp_path / "grb.csv")
-    rc = cmd_fit(_fit_args(tmp_path, path))
+    rc = main(_fit_args(tmp_path, path))
     captured = capsys.readouterr()
     assert rc == EXIT_DIAGNOSTICS_FAILED
     assert "diagnostics failed" in captured.err and "--accept-failed-diagnostics" in captured.err
@@ -244,7 +240,7 @@ def test_cmd_fit_end_to_end(tmp_path, capsys):
     page = (out / "dashboard.html").read_text()
     assert "posterior.png" in page and "λ 95 % upper limit" in page and "FAILED" in page
 
-    rc = cmd_fit(_fit_args(tmp_path, path, "--accept-failed-diagnostics", "--json"))
+    rc = main(_fit_args(tmp_path, path, "--accept-failed-diagnostics", "--json"))
     captured = capsys.readouterr()
     assert rc == 0
     printed = json.loads(captured.out.strip().splitlines()[-1])
@@ -276,19 +272,13 @@ def test_run_fit_with_nuisance_and_prior_file(tmp_path):
                 params={"eta3": 1.0}, out_dir=tmp_path / "d", progress=False, **FAST)
 
 
-def test_cmd_fit_bad_input(tmp_path):
-    from bayeslag.cli import CLIError
-
+def test_cmd_fit_bad_input(tmp_path, capsys):
     batch = simulate(31, GRB, "JP", 0.0)
     path = write_events(batch.event_list(0), tmp_path / "grb.csv")
-    args = _fit_args(tmp_path, path)
-    args.num_samples = 0
-    with pytest.raises(CLIError, match="--num-samples must be >= 1"):
-        cmd_fit(args)
-    args = _fit_args(tmp_path, path)
-    args.source = [GRB, MKN]
-    with pytest.raises(CLIError, match="come in pairs"):
-        cmd_fit(args)
+    assert main([*_fit_args(tmp_path, path), "--num-samples", "0"]) == 2
+    assert "--num-samples must be >= 1" in capsys.readouterr().err
+    assert main([*_fit_args(tmp_path, path), "--source", MKN]) == 2
+    assert "come in pairs" in capsys.readouterr().err
 
 
 def test_fit_is_a_cli_command(tmp_path, capsys):

@@ -24,8 +24,6 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-import pytest
-
 PACKAGE_DIR = Path(__file__).resolve().parents[1] / "bayeslag"
 
 # Tiers from the bottom up; a module may import only modules of its own tier or below (and
@@ -47,8 +45,6 @@ TIERS: tuple[tuple[str, ...], ...] = (
     ("cli",),
 )
 PLOTTING = ("matplotlib", "arviz_plots")
-# Expected to fail while the modules move into their tiers (issue 11); removed at the end.
-MOVING = pytest.mark.xfail(strict=True, reason="issue 11: the rearrangement is under way")
 
 
 @dataclass(frozen=True)
@@ -149,13 +145,11 @@ def _report(problems: list[str], what: str) -> str:
     return f"{len(problems)} {what}:\n  " + "\n  ".join(problems)
 
 
-@MOVING
 def test_every_module_has_a_tier():
     missing = [m for m in _modules() if _tier(m) is None]
     assert not missing, _report(missing, "modules in no tier (add them to TIERS)")
 
 
-@MOVING
 def test_no_import_circle():
     graph: dict[str, set[str]] = defaultdict(set)
     for imp in _internal_edges():
@@ -197,7 +191,6 @@ def test_no_import_circle():
     assert not circles, _report([" <-> ".join(c) for c in circles], "import circles")
 
 
-@MOVING
 def test_imports_go_downward_only():
     upward = []
     for imp in _internal_edges():
@@ -208,7 +201,6 @@ def test_imports_go_downward_only():
     assert not upward, _report(upward, "upward imports")
 
 
-@MOVING
 def test_library_never_imports_the_cli():
     bad = [f"{i.where()}: imports {i.target}" for i in _internal_edges()
            if (i.target == "bayeslag.cli" or i.target.startswith("bayeslag.cli."))
@@ -216,7 +208,6 @@ def test_library_never_imports_the_cli():
     assert not bad, _report(bad, "library imports of bayeslag.cli")
 
 
-@MOVING
 def test_plotting_only_in_report():
     bad = [f"{i.where()}: imports {i.target}" for i in _imports()[0]
            if i.target.split(".")[0] in PLOTTING
@@ -224,7 +215,6 @@ def test_plotting_only_in_report():
     assert not bad, _report(bad, "plotting imports outside bayeslag/report")
 
 
-@MOVING
 def test_no_private_name_crosses_a_module():
     imports, attrs = _imports()
     bad = [f"{i.where()}: from {i.target} import {n}" for i in imports

@@ -29,7 +29,8 @@ from numpyro.infer.util import log_density as numpyro_log_density
 import bayeslag  # noqa: F401  (float64)
 from bayeslag import likelihood as lk
 from bayeslag.cards import load
-from bayeslag.inference import _COMPILED, sample
+from bayeslag.inference import sample
+from bayeslag.inference.nuts import _COMPILED
 from bayeslag.numpyro_models import LagModel, ModelData, build_model, nuisance_fields
 from bayeslag.physics import kappa_star, lambda_from_scale
 from bayeslag.priors import Prior, PriorConfig, PriorError, parse_lambda_prior, parse_priors

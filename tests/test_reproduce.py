@@ -9,7 +9,7 @@ import json
 import pytest
 
 from bayeslag.cli import main
-from bayeslag.reproduce import paper_checks
+from bayeslag.report import paper_checks
 
 ARGS = ["reproduce", "--realizations", "2", "--chunk-size", "2", "--sources",
         "grb090510_lat,grb190114c_magic", "--models", "JP,DSR2,SpaM", "--no-progress",

@@ -61,7 +61,8 @@ CASES: list[tuple[str, list[str]]] = [
     ("coverage", ["coverage", "--source", "grb090510_lat", "--model", "JP", "--lag", "0",
                   "--realizations", "8", "--seed", "2", "--json"]),
     ("fit_grb", ["fit", "--events", "{tmp}/grb.fits", "--source", "grb090510_lat", "--model",
-                 "JP", "--num-warmup", "150", "--num-samples", "150", "--num-chains", "1",
+                 "JP", "--num-warmup", "150", "--num-samples", "150", "--num-chains", "2",
+                 "--chain-method", "sequential",
                  "--seed", "2", "--no-progress", "--no-dashboard",
                  "--accept-failed-diagnostics", "--out", "{tmp}/fit", "--json"]),
     ("compare_grb", ["compare", "--events", "{tmp}/grb.fits", "--source", "grb090510_lat",
@@ -115,7 +116,7 @@ def main() -> None:
     record = {"revision": rev, "bayeslag": bayeslag.__version__,
               "command": "python tests/golden/cli_json.py", "python": sys.version.split()[0],
               "outputs": outputs}
-    GOLDEN.write_text(json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    GOLDEN.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
     print(f"wrote {GOLDEN} ({len(outputs)} cases at {rev[:10]})")
 
 

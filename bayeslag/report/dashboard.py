@@ -27,6 +27,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from bayeslag._internal.jsonio import atomic_write_text
+
 __all__ = ["plot_dashboard", "write_dashboard"]
 
 _TITLES = {
@@ -39,19 +41,19 @@ _TITLES = {
 }
 
 
-def _variables(dt: Any) -> list[str]:
+def _variables(tree: Any) -> list[str]:
     from bayeslag.inference import sampled_variables
 
-    names = sampled_variables(dt)
+    names = sampled_variables(tree)
     # λ first; for the loguniform-scale prior log10 Λ is what NUTS moved, λ what is reported
     return sorted(names, key=lambda n: (n != "lam", n != "log10_Lambda_GeV"))
 
 
-def plot_dashboard(dt: Any, summary: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def plot_dashboard(tree: Any, summary: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The dashboard's PlotCollections, keyed by plot name (nothing written)."""
     import arviz_plots as azp
 
-    names = _variables(dt)
+    names = _variables(tree)
     out: dict[str, Any] = {}
     with warnings.catch_warnings():
         # matplotlib's tight/constrained layout may warn for crowded small panels; cosmetic
@@ -59,10 +61,10 @@ def plot_dashboard(dt: Any, summary: Mapping[str, Any] | None = None) -> dict[st
         # arviz-plots 1.3.2 calls xarray APIs deprecated in xarray 2026.12 (same results)
         warnings.filterwarnings("ignore", category=FutureWarning,
                                 message=r"(Dataset\.to_array|DataTree\.ds) is deprecated")
-        out["trace"] = azp.plot_trace_dist(dt, var_names=names, backend="matplotlib")
-        out["rank"] = azp.plot_rank(dt, var_names=names, backend="matplotlib")
+        out["trace"] = azp.plot_trace_dist(tree, var_names=names, backend="matplotlib")
+        out["rank"] = azp.plot_rank(tree, var_names=names, backend="matplotlib")
         focus = ["lam"] if "lam" in names else names
-        pc = azp.plot_dist(dt, var_names=focus, backend="matplotlib")
+        pc = azp.plot_dist(tree, var_names=focus, backend="matplotlib")
         if summary is not None and summary.get("lambda_upper95_subluminal") is not None \
                 and "lam" in focus:
             marks = [summary["lambda_lower95_superluminal"],
@@ -71,9 +73,9 @@ def plot_dashboard(dt: Any, summary: Mapping[str, Any] | None = None) -> dict[st
                                                                    "color": "C3"}})
         out["posterior"] = pc
         if len(names) > 1:
-            out["pair"] = azp.plot_pair(dt, var_names=names, backend="matplotlib")
-        out["energy"] = azp.plot_energy(dt, backend="matplotlib")
-        out["ess"] = azp.plot_ess(dt, var_names=names, backend="matplotlib")
+            out["pair"] = azp.plot_pair(tree, var_names=names, backend="matplotlib")
+        out["energy"] = azp.plot_energy(tree, backend="matplotlib")
+        out["ess"] = azp.plot_ess(tree, var_names=names, backend="matplotlib")
     return out
 
 
@@ -167,7 +169,7 @@ figure {{ margin: 1em 0; }} img {{ max-width: 100%; border: 1px solid #eee; }}
 """
 
 
-def write_dashboard(dt: Any, summary: Mapping[str, Any], out_dir: str | Path) -> dict[str, Path]:
+def write_dashboard(tree: Any, summary: Mapping[str, Any], out_dir: str | Path) -> dict[str, Path]:
     """Write the dashboard PNGs and ``dashboard.html`` into ``out_dir``.
 
     Returns
@@ -179,11 +181,11 @@ def write_dashboard(dt: Any, summary: Mapping[str, Any], out_dir: str | Path) ->
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
-    for name, pc in plot_dashboard(dt, summary).items():
+    for name, pc in plot_dashboard(tree, summary).items():
         path = out / f"{name}.png"
         _save(pc, path)
         files[name] = path
     page = out / "dashboard.html"
-    page.write_text(_html(summary, {k: v.name for k, v in files.items()}), encoding="utf-8")
+    atomic_write_text(page, _html(summary, {k: v.name for k, v in files.items()}))
     files["html"] = page
     return files

@@ -1,0 +1,7 @@
+"""``python -m bayeslag.cli``."""
+
+import sys
+
+from bayeslag.cli.main import main
+
+sys.exit(main())

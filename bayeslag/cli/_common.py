@@ -1,0 +1,210 @@
+"""What the commands share: the user-error type, argument parsing helpers, option groups.
+
+Every command module registers its options with :func:`register`-style functions here
+(``add_cosmology_options``, ``add_event_options``) so that an option is defined once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = [
+    "CLIError",
+    "add_cosmology_options",
+    "add_event_options",
+    "card_for_order",
+    "check_counts",
+    "cosmology",
+    "csv_list",
+    "event_source_pairs",
+    "float_list",
+    "params",
+    "print_json",
+    "read_event_file",
+    "set_host_devices",
+    "short",
+    "table",
+]
+
+
+class CLIError(Exception):
+    """A user error the CLI reports in one line (exit status 2)."""
+
+
+def float_list(values: Sequence[str] | None) -> list[float]:
+    """Numbers from repeated and/or comma-separated option values (finite, else CLIError)."""
+    out: list[float] = []
+    for v in values or []:
+        for part in str(v).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            try:
+                x = float(part)
+            except ValueError:
+                raise CLIError(f"expected a number, got {part!r}") from None
+            if not math.isfinite(x):
+                raise CLIError(f"expected a finite number, got {part!r}")
+            out.append(x)
+    return out
+
+
+def csv_list(text: str | None) -> list[str] | None:
+    """A comma list as a list of stripped, non-empty strings (None stays None)."""
+    if text is None:
+        return None
+    return [t.strip() for t in str(text).split(",") if t.strip()]
+
+
+def params(items: Sequence[str] | None) -> dict[str, float]:
+    """``--param NAME=VALUE`` options as a dict."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise CLIError(f"--param expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        (out[name.strip()],) = float_list([value])
+    return out
+
+
+def cosmology(args: argparse.Namespace) -> Any:
+    """The flat ΛCDM cosmology of ``--H0``/``--Om0``."""
+    from bayeslag.physics import Cosmology
+
+    try:
+        return Cosmology.flat(H0=args.H0, Om0=args.Om0)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON object on one line of stdout (NaN refused)."""
+    sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
+
+
+def table(rows: list[list[str]], header: list[str]) -> str:
+    """A plain-text table with aligned columns."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    return "\n".join(lines)
+
+
+def short(text: str, width: int = 60) -> str:
+    """``text`` cut to ``width`` characters with an ellipsis."""
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def card_for_order(model: str, order: int | None) -> Any:
+    """The dispersion card ``model``, or its order-``order`` variant (JP --order 2 → JP2)."""
+    from bayeslag.cards import load
+
+    card = load(model)
+    if order is None or order == card.order:
+        return card
+    try:
+        alt = load(f"{card.name}{order}")
+    except KeyError:
+        raise CLIError(f"card '{card.name}' has order {card.order}; no order-{order} variant "
+                       f"'{card.name}{order}' exists (write one, see README)") from None
+    if alt.order != order:
+        raise CLIError(f"card '{alt.name}' has order {alt.order}, not {order}")
+    return alt
+
+
+def check_counts(args: argparse.Namespace, names: Sequence[str], message: str) -> None:
+    """``--num-warmup`` may be 0, the other counts must be ≥ 1 (``message`` says so)."""
+    for name in names:
+        value = getattr(args, name)
+        if value < (0 if name == "num_warmup" else 1):
+            raise CLIError(message.format(option=f"--{name.replace('_', '-')}", value=value,
+                                          bound=">= 0" if name == "num_warmup" else ">= 1"))
+
+
+def set_host_devices(num_chains: int) -> None:
+    """One XLA host device per chain, when JAX's backend has not started yet (else no-op)."""
+    try:
+        from jax._src import xla_bridge
+
+        started = xla_bridge.backends_are_initialized()
+    except (ImportError, AttributeError):  # pragma: no cover - private API moved
+        started = True
+    if not started and num_chains > 1:
+        import numpyro
+
+        numpyro.set_host_device_count(num_chains)
+
+
+# ----------------------------------------------------------------------------------------------
+# option groups
+
+
+def add_cosmology_options(p: argparse.ArgumentParser) -> None:
+    """``--H0`` and ``--Om0`` (flat ΛCDM)."""
+    p.add_argument("--H0", type=float, default=73.0, help="Hubble constant [km/s/Mpc] (73)")
+    p.add_argument("--Om0", type=float, default=0.315, help="matter density (0.315); flat")
+
+
+def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None:
+    """``--events/--source`` pairs (when ``pairs``) and the options of reading them."""
+    if pairs:
+        p.add_argument("--events", action="append", metavar="PATH",
+                       help="event file (FITS DL3/FT1, CSV); repeat with --source for a "
+                       "combined analysis")
+        p.add_argument("--source", action="append", metavar="NAME|CARD.toml",
+                       help="source card of the preceding --events")
+    p.add_argument("--realization", type=int, default=None,
+                   help="realisation to analyse in a multi-realisation simulator file")
+    p.add_argument("--on-outside", choices=("raise", "drop"), default="raise",
+                   help="events outside the source window: error (default) or drop, counted")
+    p.add_argument("--time-unit", default=None,
+                   help="unit of the time column if the file has none")
+    p.add_argument("--energy-unit", default=None,
+                   help="unit of the energy column if the file has none")
+
+
+def read_event_file(path: str, args: argparse.Namespace) -> Any:
+    """Read an event file with the ``--time-unit``/``--energy-unit`` options."""
+    from bayeslag.events import read_events
+
+    return read_events(path, time_unit=getattr(args, "time_unit", None),
+                       energy_unit=getattr(args, "energy_unit", None))
+
+
+def event_source_pairs(args: argparse.Namespace) -> list[tuple[Any, Any]]:
+    """The (EventData, SourceCard) pairs of ``--events PATH --source NAME ...``."""
+    from bayeslag.likelihood import event_data
+    from bayeslag.sources import load_source
+
+    events = args.events or []
+    sources = args.source or []
+    if not events:
+        raise CLIError("give at least one --events PATH --source NAME pair")
+    if len(events) != len(sources):
+        raise CLIError(f"--events and --source come in pairs: got {len(events)} --events and "
+                       f"{len(sources)} --source")
+    pairs = []
+    for path, name in zip(events, sources, strict=True):
+        card = load_source(name)
+        lst = read_event_file(path, args)
+        if lst.num_realizations > 1:
+            if args.realization is None:
+                raise CLIError(f"{path} holds {lst.num_realizations} realisations; choose one "
+                               "with --realization K")
+            parts = lst.split_realizations()
+            if not 0 <= args.realization < len(parts):
+                raise CLIError(f"--realization {args.realization} out of range for {path} "
+                               f"(0..{len(parts) - 1})")
+            lst = parts[args.realization]
+        try:
+            data = event_data(lst, card, on_outside=args.on_outside)
+        except ValueError as exc:
+            raise CLIError(f"{path}: {exc}") from None
+        pairs.append((data, card))
+    return pairs

@@ -1,0 +1,72 @@
+"""``bayeslag events``: the summary of an event file (several DL3 runs are concatenated)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bayeslag.cli._common import print_json, read_event_file
+
+__all__ = ["register", "run"]
+
+_HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
+                     "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``events`` sub-command."""
+    p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV); several "
+                       "DL3 runs are concatenated")
+    p.add_argument("path", nargs="+")
+    p.add_argument("--on-region", type=float, default=None, metavar="DEG",
+                   help="keep events within DEG of the source position (DL3 RA_OBJ/DEC_OBJ)")
+    p.add_argument("--t-start", type=float, default=None, help="time window start [s]")
+    p.add_argument("--t-stop", type=float, default=None, help="time window stop [s]")
+    p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
+    p.add_argument("--bin-width", type=float, default=300.0, help="light-curve bin [s]")
+    p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
+    p.add_argument("--energy-unit", default=None,
+                   help="unit of the energy column if the file has none")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run_command=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Read, select and summarise the events; optionally draw their light curve."""
+    from bayeslag.events import read_dl3_runs, select_on_region, select_time, summarize
+
+    paths = args.path
+    if len(paths) > 1:
+        events = read_dl3_runs(paths)
+    else:
+        events = read_event_file(paths[0], args)
+    if args.on_region is not None:
+        events, _ = select_on_region(events, args.on_region)
+    if args.t_start is not None or args.t_stop is not None:
+        t = events.time
+        events, _ = select_time(events, t.min() if args.t_start is None else args.t_start,
+                                t.max() if args.t_stop is None else args.t_stop)
+    summary = summarize(events)
+    if args.light_curve:
+        from bayeslag._internal.jsonio import write_provenance
+        from bayeslag.report.figures import plot_light_curve
+
+        hess = "hess" in " ".join(paths).lower()
+        written = plot_light_curve(
+            events, args.bin_width, args.light_curve,
+            title=f"{summary['source'] or Path(paths[0]).name}: {summary['num_events']} events",
+            attribution=_HESS_ATTRIBUTION if hess else "")
+        summary["light_curve"] = [str(w) for w in written]
+        lc = Path(args.light_curve)
+        write_provenance(lc.with_name(lc.stem + ".provenance.json"),
+                         config={"paths": paths, "on_region_deg": args.on_region,
+                                 "bin_width_s": args.bin_width, "t_start": args.t_start,
+                                 "t_stop": args.t_stop})
+    if args.json:
+        print_json(summary)
+        return 0
+    for key, value in summary.items():
+        print(f"{key:>16}: {value}")
+    return 0
+
+

@@ -1,0 +1,82 @@
+"""``bayeslag reproduce``: the paper's study end to end (Figs. 1–4, tables, report)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from bayeslag.cli._common import CLIError, add_cosmology_options, cosmology, csv_list
+
+__all__ = ["register", "run"]
+
+# The --quick configuration, as bayeslag.workflows.reproduce.QUICK (repeated here so that
+# building the parser imports nothing heavy; a test checks that the two agree).
+QUICK = {"realizations": 20, "chunk_size": 10}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``reproduce`` sub-command."""
+    p = sub.add_parser("reproduce", help="the paper's study end to end: Figs. 1-4, tables "
+                       "and a report, frequentist and Bayesian (--quick: minutes)")
+    p.add_argument("--realizations", type=int, default=None,
+                   help="realisations per source and statistics (1000; --quick: "
+                   f"{QUICK['realizations']})")
+    p.add_argument("--statistics", default="standard,boosted",
+                   help="comma list for the no-lag limit study ('' for none)")
+    p.add_argument("--injected-model", default="JP",
+                   help="card of the injected lag (Λ = E_P) for Figs. 3 and 4 (JP)")
+    p.add_argument("--injected-lambda", type=float, default=None, metavar="LAMBDA",
+                   help="injected λ [s TeV^-I] (default: Λ = E_P, 34.62 s/TeV at H0 = 73)")
+    p.add_argument("--injected-statistics", default="boosted",
+                   help="comma list of statistics simulated with the lag ('' for none)")
+    p.add_argument("--reference-model", default=None,
+                   help="card the others are compared with in Fig. 4 (JP)")
+    p.add_argument("--models", default=None, help="comma list of cards (the paper's six)")
+    p.add_argument("--sources", default=None, help="comma list of source cards (all four)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (dask)")
+    p.add_argument("--seed", type=int, default=20260701)
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")
+    p.add_argument("--quick", action="store_true",
+                   help="a reduced run (few realisations) that finishes in minutes")
+    p.add_argument("--no-progress", action="store_true")
+    add_cosmology_options(p)
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print the checks as one JSON object")
+    p.set_defaults(run_command=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the study and print how many of the paper's statements agree."""
+    from bayeslag.workflows.reproduce import reproduce
+
+    realizations = args.realizations if args.realizations is not None else (
+        QUICK["realizations"] if args.quick else 1000)
+    chunk = args.chunk_size if args.chunk_size is not None else (
+        QUICK["chunk_size"] if args.quick else 50)
+    if realizations < 1 or chunk < 1:
+        raise CLIError("--realizations and --chunk-size must be positive")
+    if args.address and args.executor != "dask":
+        raise CLIError("--address needs --executor dask")
+    res = reproduce(args.out, realizations=realizations, statistics=csv_list(args.statistics),
+                    injected_model=args.injected_model, injected_lambda=args.injected_lambda,
+                    injected_statistics=csv_list(args.injected_statistics),
+                    reference_model=args.reference_model,
+                    models=csv_list(args.models), sources=csv_list(args.sources),
+                    seed=args.seed, chunk_size=min(chunk, realizations),
+                    executor=args.executor, address=args.address, n_workers=args.workers,
+                    progress=not args.no_progress, cosmo=cosmology(args),
+                    command=getattr(args, "argv", None))
+    if args.json:
+        print(json.dumps({"checks": res["checks"], "timings": res["timings"]}, default=str))
+    else:
+        ok = sum(1 for c in res["checks"] if c["agrees"])
+        print(f"{ok} of {len(res['checks'])} statements of the paper agree; report: "
+              f"{Path(args.out) / 'report.md'}")
+        for c in res["checks"]:
+            mark = "n/a" if c["agrees"] is None else ("ok " if c["agrees"] else "NO ")
+            print(f"  [{mark}] {c['figure']}: {c['statement']} — {c['ours']}")
+    return 0

@@ -1,0 +1,39 @@
+"""``bayeslag sources``: the table of the source cards."""
+
+from __future__ import annotations
+
+import argparse
+
+from bayeslag.cli._common import print_json, table
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``sources`` sub-command."""
+    p = sub.add_parser("sources", help="table of the source cards")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run_command=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """List the built-in source cards (table, or one JSON object with ``--json``)."""
+    from bayeslag.sources import available_sources, load_source
+
+    cards = [load_source(n) for n in available_sources()]
+    if args.json:
+        print_json({"sources": [
+            {"name": c.name, "title": c.title, "instrument": c.instrument,
+             "redshift": c.redshift, "t_min_s": c.t_min, "t_max_s": c.t_max,
+             "e_min_tev": c.e_min, "e_max_tev": c.e_max, "num_events": c.num_events,
+             "e_ref_tev": c.e_ref, "template": c.template_kind, "spectrum": c.spectrum_kind,
+             "backgrounds": [{"name": n, "fraction": f} for n, f, _ in c.backgrounds],
+             "approximate": c.approximate, "note": c.note, "references": list(c.references),
+             "path": c.path} for c in cards]})
+        return 0
+    rows = [[c.name, c.instrument, f"{c.redshift:g}", f"{c.t_min:g}-{c.t_max:g}",
+             f"{c.e_min:g}-{c.e_max:g}", str(c.num_events), c.template_kind,
+             f"{1 - c.signal_fraction:g}", "yes" if c.approximate else "no"] for c in cards]
+    print(table(rows, ["name", "instrument", "z", "window [s]", "E [TeV]", "events",
+                       "template", "bkg frac", "approx."]))
+    return 0

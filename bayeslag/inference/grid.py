@@ -1,0 +1,127 @@
+"""The exact one-dimensional posterior of a λ-only model on a dense grid (checks NUTS)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from bayeslag._internal.config import require_x64
+from bayeslag.likelihood import EventData
+from bayeslag.numpyro_models import LagModel, ModelData
+
+__all__ = ["GridPosterior", "grid_posterior"]
+
+
+@dataclass(frozen=True)
+class GridPosterior:
+    """A one-dimensional posterior of λ on a dense grid (exact up to the grid spacing).
+
+    Attributes
+    ----------
+    lam : ndarray (G,)
+        Sorted λ nodes [s TeV^-I].
+    weight : ndarray (G,)
+        Posterior probability mass of each node (sums to 1; trapezoid weights × density).
+    log_evidence : float
+        log ∫ L(λ) p(λ) dλ (the one-dimensional quadrature of TOOLING.md).
+    """
+
+    lam: np.ndarray
+    weight: np.ndarray
+    log_evidence: float
+
+    def cdf(self, x: Any) -> np.ndarray:
+        """P(λ ≤ x | D), linear between nodes."""
+        c = np.cumsum(self.weight)
+        mid = c - 0.5 * self.weight
+        return np.interp(x, self.lam, mid, left=0.0, right=1.0)
+
+    def quantile(self, q: Any) -> np.ndarray:
+        """Inverse of :meth:`cdf`."""
+        c = np.cumsum(self.weight)
+        mid = c - 0.5 * self.weight
+        return np.interp(q, mid, self.lam)
+
+    def mean(self) -> float:
+        return float(np.sum(self.weight * self.lam))
+
+    def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """Exact draws from the linear-CDF grid posterior (inverse CDF)."""
+        return self.quantile(rng.uniform(size=size))
+
+
+def grid_posterior(model: LagModel, data: ModelData | Sequence[EventData], *,
+                   num: int = 4001, coarse: int = 801, tail: float = 1e-13) -> GridPosterior:
+    """Exact posterior of λ on a dense grid, for a model whose only free parameter is λ.
+
+    Two passes: a coarse grid over the prior's support (±12 σ for a normal prior) locates
+    the region where the posterior exceeds ``tail`` × its maximum; ``num`` nodes then cover it.
+    For the ``loguniform_scale`` prior the grid is uniform in log10 Λ for each sign, where the
+    prior is uniform; node masses include the Jacobian, so the result is a distribution in λ.
+    """
+    require_x64()
+    if not isinstance(data, ModelData):
+        data = model.data(list(data))
+    if not model.is_lambda_only:
+        raise ValueError("grid_posterior needs a model whose only free parameter is λ")
+    prior = model.lambda_prior
+
+    def ll_fn(lam):
+        return model.lambda_log_likelihood(lam, data)
+
+    if model.sign_marginalised:
+        lo = math.log10(prior.params["Lambda_min_GeV"])
+        hi = math.log10(prior.params["Lambda_max_GeV"])
+
+        def branch_logp(u):
+            lam_abs = np.asarray(model.lam_abs_from_log10_scale(jnp.asarray(u)))
+            lp_pos = np.asarray(ll_fn(jnp.asarray(lam_abs)))
+            lp_neg = np.asarray(ll_fn(jnp.asarray(-lam_abs)))
+            return lam_abs, lp_pos, lp_neg
+
+        u = np.linspace(lo, hi, coarse)
+        _, a, b = branch_logp(u)
+        m = np.maximum(a, b)
+        keep = np.flatnonzero(m - m.max() > math.log(tail))
+        u_lo = u[max(keep[0] - 1, 0)]
+        u_hi = u[min(keep[-1] + 1, u.size - 1)]
+        u = np.linspace(u_lo, u_hi, num)
+        lam_abs, a, b = branch_logp(u)
+        du = np.full(num, (u_hi - u_lo) / (num - 1))
+        du[0] *= 0.5
+        du[-1] *= 0.5
+        log_w_prior = np.log(du) - math.log(hi - lo) - math.log(2.0)  # ½ per sign
+        logs = np.concatenate([a + log_w_prior, b + log_w_prior])
+        lam = np.concatenate([lam_abs, -lam_abs])
+    else:
+        if prior.kind == "normal":
+            loc, scale = float(prior.params["loc"]), float(prior.params["scale"])
+            lo, hi = loc - 12 * scale, loc + 12 * scale
+        else:
+            lo, hi = prior.support()
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                q = prior.scipy().ppf([1e-12, 1 - 1e-12])
+                lo, hi = max(lo, float(q[0])), min(hi, float(q[1]))
+        g = np.linspace(lo, hi, coarse)
+        lp = np.asarray(ll_fn(jnp.asarray(g))) + prior.log_pdf_lambda(g, model.order,
+                                                                      model.cosmo.H0)
+        keep = np.flatnonzero(lp - lp.max() > math.log(tail))
+        g_lo, g_hi = g[max(keep[0] - 1, 0)], g[min(keep[-1] + 1, g.size - 1)]
+        lam = np.linspace(g_lo, g_hi, num)
+        lp = np.asarray(ll_fn(jnp.asarray(lam))) + prior.log_pdf_lambda(lam, model.order,
+                                                                        model.cosmo.H0)
+        dl = np.full(num, (g_hi - g_lo) / (num - 1))
+        dl[0] *= 0.5
+        dl[-1] *= 0.5
+        logs = lp + np.log(dl)
+    order_idx = np.argsort(lam, kind="stable")
+    lam, logs = lam[order_idx], logs[order_idx]
+    top = float(np.max(logs))
+    w = np.exp(logs - top)
+    total = float(np.sum(w))
+    return GridPosterior(lam=lam, weight=w / total, log_evidence=top + math.log(total))

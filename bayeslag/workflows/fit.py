@@ -1,0 +1,114 @@
+"""The ``bayeslag fit`` workflow: NUTS posterior of one card, written to one result folder.
+
+:func:`run_fit` builds the NumPyro model of a card and its sources (:mod:`bayeslag.numpyro_models`),
+samples it (:func:`bayeslag.inference.sample`), and writes ``posterior.nc``, ``summary.json``,
+``provenance.json`` and the dashboard (:func:`bayeslag.report.write_dashboard`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from bayeslag._internal.config import require_x64
+from bayeslag._internal.jsonio import provenance, write_json, write_provenance
+from bayeslag.cards import DispersionCard, load
+from bayeslag.inference import sample, summarize, write_posterior
+from bayeslag.likelihood import EventData
+from bayeslag.numpyro_models import build_model
+from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
+from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_lambda_prior
+from bayeslag.report.dashboard import write_dashboard
+from bayeslag.sources import SourceCard
+
+__all__ = ["merge_priors", "run_fit"]
+
+
+def merge_priors(priors: PriorConfig, params: Mapping[str, float] | None) -> PriorConfig:
+    """Card parameter values from ``--param`` become fixed priors (conflicts are errors)."""
+    if not params:
+        return priors
+    merged = dict(priors.parameters)
+    for name, value in params.items():
+        if name in merged and not merged[name].is_fixed:
+            raise PriorError("--param", name, f"parameter '{name}' has a prior "
+                             f"({merged[name].describe()}) in {priors.path or 'the priors'}; "
+                             "give either a prior or a fixed value")
+        merged[name] = Prior("fixed", {"value": float(value)}, origin="--param", key=name)
+    return PriorConfig(lam=priors.lam, parameters=merged, nuisance=priors.nuisance,
+                       path=priors.path)
+
+
+def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
+            model: DispersionCard | str | Path, *, prior_file: str | Path | None = None,
+            lambda_prior: str | None = None, out_dir: str | Path, num_warmup: int = 1000,
+            num_samples: int = 1000, num_chains: int = 4, seed: int = 0,
+            accept_failed_diagnostics: bool = False, progress: bool = True,
+            params: Mapping[str, float] | None = None,
+            cosmo: Cosmology = DEFAULT_COSMOLOGY, chain_method: str | None = None,
+            pointwise: str = "auto", dashboard: bool = True,
+            command: Sequence[str] | None = None) -> dict[str, Any]:
+    """Fit one card to one or several sources with NUTS and write the results.
+
+    Writes into ``out_dir``: ``posterior.nc`` (the DataTree, :func:`sample`),
+    ``summary.json`` (:func:`summarize`: at least ``model``, ``sources``, ``lambda_mean``,
+    ``lambda_ci68``, ``lambda_ci95``, ``lambda_upper95_subluminal``,
+    ``lambda_lower95_superluminal``, ``Lambda_limit_subluminal_GeV``,
+    ``Lambda_limit_superluminal_GeV``, ``r_hat``, ``ess_bulk``, ``ess_tail``, ``divergences``,
+    ``diagnostics_ok``), ``provenance.json`` and the dashboard (``dashboard.html`` and PNGs),
+    each atomically.
+
+    Parameters
+    ----------
+    events_sources : sequence of (EventData, SourceCard)
+    model : dispersion card, name or path
+    prior_file : path of a prior TOML file (:mod:`bayeslag.priors`), optional
+    lambda_prior : λ prior spec (``uniform:LOW:HIGH``, ``normal:MU:SIGMA``,
+        ``loguniform-scale:LAMBDA_MIN_GEV:LAMBDA_MAX_GEV``); overrides the file's
+    out_dir : output folder
+    num_warmup, num_samples, num_chains, seed : sampler settings
+    accept_failed_diagnostics : bool
+        Recorded in the summary (the CLI then exits 0 although the diagnostics failed).
+    progress : bool
+        Progress bar on stderr.
+    params : card parameter values held fixed (``--param NAME=VALUE``)
+
+    Returns
+    -------
+    dict
+        The summary.
+    """
+
+    require_x64()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    card = load(model)
+    priors = load_priors(prior_file) if prior_file else PriorConfig()
+    priors = priors.with_lambda(parse_lambda_prior(lambda_prior) if lambda_prior else None)
+    priors = merge_priors(priors, params)
+    sources = [s for _, s in events_sources]
+    lag_model = build_model(card, sources, priors, cosmo=cosmo)
+    data = lag_model.data([d for d, _ in events_sources])
+    config = {"model": card.name, "sources": [s.name for s in sources],
+              "prior_file": None if prior_file is None else str(prior_file),
+              "lambda_prior": lambda_prior, "params": dict(params or {}),
+              "num_warmup": num_warmup, "num_samples": num_samples, "num_chains": num_chains,
+              "seed": seed, "H0": cosmo.H0, "Om0": cosmo.Om0, "chain_method": chain_method,
+              "pointwise": pointwise, "priors": lag_model.priors.to_dict(),
+              "accept_failed_diagnostics": accept_failed_diagnostics}
+    record = provenance(list(command) if command is not None else None, config)
+    tree = sample(lag_model, data, rng_key=seed, num_warmup=num_warmup,
+                  num_samples=num_samples, num_chains=num_chains, chain_method=chain_method,
+                  progress=progress, pointwise=pointwise, attrs={"provenance": record})
+    summary = summarize(tree, extra={"seed": seed,
+                                     "accepted_failed_diagnostics":
+                                         bool(accept_failed_diagnostics),
+                                     "posterior_file": "posterior.nc"})
+    write_posterior(tree, out / "posterior.nc")
+    write_provenance(out / "provenance.json", record=record)
+    if dashboard:
+        files = write_dashboard(tree, summary, out)
+        summary["dashboard"] = {k: Path(v).name for k, v in files.items()}
+    write_json(out / "summary.json", summary)
+    return summary

@@ -1,0 +1,117 @@
+"""The ``bayeslag reproduce`` workflow: the paper's simulation study end to end, and its
+Bayesian counterpart.
+
+:func:`reproduce` runs the study grid of :mod:`bayeslag.study` (chunked, resumable, local or
+Dask) and writes, into one directory:
+
+* ``fig1_kappa``: κ_*(z) of the cards (paper Fig. 1);
+* ``fig2_limits``: lower limits on Λ (subluminal, from the upper limit on λ) against redshift
+  per card, each source and the combination of all, standard and boosted statistics, medians
+  over realisations with their 16–84 % spread — the frequentist limit of the paper
+  (L(λ_lim) = L_min + 3.84) beside the Bayesian one (95 % posterior quantile of λ, exact
+  quadrature) (paper Fig. 2);
+* ``fig3_injected``: λ reconstructed by every card from the boosted sets with the JP lag of
+  Λ = E_P, all sources combined: frequentist λ_min and posterior median (paper Fig. 3);
+* ``fig4_discrimination``: the other cards against JP for AGN only, GRBs only and all sources,
+  as the paper's likelihood-ratio significance sign(Δ)√|Δ| and as ln B (quadrature)
+  (paper Fig. 4);
+* ``tables/``: every number plotted (``study_summary.csv``/``.json``, per-realisation arrays)
+  and ``checks.json``;
+* ``report.md`` and ``report.html``: next to each figure, what the paper reports and whether
+  this run agrees — every statement computed from the tables by :func:`paper_checks`, with the
+  criterion it used — and the configuration, command, git revision, versions and seeds.
+
+The study directory (``DIR/study``) holds the chunks; a killed run resumes from them.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bayeslag._internal.jsonio import (
+    atomic_write_text,
+    provenance,
+    to_plain,
+    write_provenance,
+)
+from bayeslag.cards import PAPER_MODELS
+from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
+from bayeslag.report.figures import plot_kappa
+from bayeslag.report.html import markdown_to_html
+from bayeslag.report.paper import paper_report_markdown, plot_fig2, plot_fig3, plot_fig4
+from bayeslag.report.paper_checks import paper_checks
+from bayeslag.study import PAPER_SOURCES, StudyConfig, aggregate, run_study, write_tables
+
+__all__ = ["QUICK", "reproduce"]
+
+#: The ``--quick`` configuration: every source, card and statistics, few realisations.
+QUICK = {"realizations": 20, "chunk_size": 10}
+
+
+def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequence[str] =
+              ("standard", "boosted"), models: Sequence[str] | None = None,
+              sources: Sequence[str] | None = None, seed: int = 20260701,
+              chunk_size: int = 50, executor: str = "local", address: str | None = None,
+              n_workers: int = 2, progress: bool = True, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+              injected_model: str = "JP", reference_model: str | None = None,
+              injected_lambda: float | None = None,
+              injected_statistics: Sequence[str] = ("boosted",),
+              command: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the study and write the figures, tables and report into ``out_dir``.
+
+    Returns a dict with ``checks``, ``files`` and ``timings``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    models = tuple(models or PAPER_MODELS)
+    config = StudyConfig(realizations=realizations, statistics=tuple(statistics),
+                         models=models, sources=tuple(sources or PAPER_SOURCES), seed=seed,
+                         chunk_size=chunk_size, H0=cosmo.H0, Om0=cosmo.Om0,
+                         injected_model=injected_model, injected_lambda=injected_lambda,
+                         injected_statistics=tuple(injected_statistics),
+                         reference_model=reference_model or ("JP" if "JP" in models
+                                                             else models[0]))
+    # provenance of the code that runs (taken before the run: the revision at the start)
+    record = provenance(list(command) if command is not None else None,
+                        {**config.to_dict(), "hash": config.hash, "executor": executor})
+    timings: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    run_study(config, out / "study", executor=executor, address=address,
+              n_workers=n_workers, progress=progress)
+    timings["study_s"] = round(time.perf_counter() - t0, 2)
+    study_timings = out / "study" / "timings.json"
+    if study_timings.exists():
+        timings["study_stages"] = json.loads(study_timings.read_text())
+    t1 = time.perf_counter()
+    tables = aggregate(out / "study")
+    files = [str(p) for p in write_tables(tables, out / "tables")]
+    figures = {}
+    for stem, fn in (("fig2_limits", plot_fig2), ("fig3_injected", plot_fig3),
+                     ("fig4_discrimination", plot_fig4)):
+        if stem != "fig2_limits" and not config.injected_statistics:
+            continue
+        if stem == "fig2_limits" and not config.statistics:
+            continue
+        paths = fn(tables, out / stem)
+        figures[stem] = Path(paths[0]).name
+        files += [str(p) for p in paths]
+    paths = plot_kappa(out / "fig1_kappa", models=[m for m in models if m in PAPER_MODELS]
+                       or models, cosmo=cosmo)
+    figures["fig1_kappa"] = Path(paths[0]).name
+    files += [str(p) for p in paths]
+    checks = paper_checks(tables)
+    atomic_write_text(out / "tables" / "checks.json",
+                      json.dumps(checks, indent=1, default=str) + "\n")
+    timings["figures_and_tables_s"] = round(time.perf_counter() - t1, 2)
+    write_provenance(out / "provenance.json", record=to_plain(record))
+    md = paper_report_markdown(tables, checks, figures, record, timings)
+    atomic_write_text(out / "report.md", md)
+    atomic_write_text(out / "report.html", markdown_to_html(md, "bayeslag reproduce"))
+    files += [str(out / "report.md"), str(out / "report.html"), str(out / "provenance.json")]
+    return {"checks": checks, "files": files, "timings": timings, "tables": tables}
+
+
