@@ -123,6 +123,7 @@ class DispersionCard:
 
     @property
     def num_parameters(self) -> int:
+        """Number of the card's free coefficients, ``len(parameters)``."""
         return len(self.parameters)
 
     @property
@@ -132,6 +133,7 @@ class DispersionCard:
 
     @property
     def needs_hi(self) -> bool:
+        """Whether any term carries a power of HI(z) (some q ≠ 0)."""
         return any(t.q != 0 for t in self.terms)
 
     def coefficient_matrix(self) -> np.ndarray:

@@ -110,20 +110,40 @@ class Comparison:
     config: dict[str, Any] = field(default_factory=dict)
 
     def best_method(self, model: str) -> str:
-        """The estimator used for the ln B matrix: the first of quadrature, bridge, nested
-        computed for the model (``exact`` for the no-lag model)."""
+        """The estimator used for the ln B matrix of one model.
+
+        The first of quadrature, bridge, nested computed for the model (``exact`` for the no-lag
+        model).
+        """
         for m in ("exact", *METHODS):
             if (model, m) in self.evidence:
                 return m
         raise KeyError(model)
 
     def log_z(self, model: str, method: str | None = None) -> tuple[float, float]:
+        """Log evidence ln Z of one model and its error.
+
+        Parameters
+        ----------
+        model : str
+            Name of the model (a card, or the no-lag model).
+        method : str, optional
+            The estimator; default :meth:`best_method` of the model.
+
+        Returns
+        -------
+        tuple of float
+            (ln Z, its 1-σ error).
+        """
         res = self.evidence[(model, method or self.best_method(model))]
         return float(res.log_evidence), float(res.log_evidence_error)
 
     def log_bayes_factor(self, a: str, b: str) -> tuple[float, float]:
-        """ln B_ab = ln Z_a − ln Z_b with the errors of the two (independent) estimates added
-        in quadrature, each from its best estimator."""
+        """The Bayes factor ln B_ab = ln Z_a − ln Z_b and its error.
+
+        The errors of the two (independent) estimates are added in quadrature, each from its
+        best estimator.
+        """
         za, ea = self.log_z(a)
         zb, eb = self.log_z(b)
         return za - zb, math.hypot(ea, eb)
@@ -201,7 +221,10 @@ def _evidence(model: Any, data: Any, method: str, *, seed: int, posterior: Any,
 
 def _nolag_evidence(events: Sequence[EventData], sources: Sequence[SourceCard],
                     cosmo: Cosmology) -> Any:
-    """ln Z of λ = 0: Σ_S ln L_S(0), exactly (the card is irrelevant: κ_* multiplies 0)."""
+    """Log evidence of λ = 0: Σ_S ln L_S(0), exactly.
+
+    The card is irrelevant: κ_* multiplies 0.
+    """
     from bayeslag.evidence import no_lag_log_evidence
     from bayeslag.numpyro_models import build_model
 
@@ -405,11 +428,13 @@ def _as_dict(obj: Any) -> dict[str, Any]:
 
 
 def result_json(result: Comparison) -> dict[str, Any]:
-    """The object ``bayeslag compare --json`` prints: ``{"reference", "results": [{"model",
-    "method", "log_evidence", "log_evidence_error", "log_bayes_factor_vs_reference"}, ...]}``
-    (ln B of each estimate against the reference card's estimate by the same method, or by its
-    best method where the reference lacks that method; the no-lag model has method
-    ``exact``)."""
+    """The object ``bayeslag compare --json`` prints.
+
+    ``{"reference", "results": [{"model", "method", "log_evidence", "log_evidence_error",
+    "log_bayes_factor_vs_reference"}, ...]}`` (ln B of each estimate against the reference
+    card's estimate by the same method, or by its best method where the reference lacks that
+    method; the no-lag model has method ``exact``).
+    """
     ref = result.reference
     rows = []
     for name in result.models:
@@ -428,8 +453,11 @@ def result_json(result: Comparison) -> dict[str, Any]:
 
 
 def full_json(result: Comparison) -> dict[str, Any]:
-    """Everything the comparison report shows: :func:`result_json`, the ln B matrix, the
-    readings, ln B per source, the prior sensitivity, Savage–Dickey, details and config."""
+    """Everything the comparison report shows, as one JSON object.
+
+    :func:`result_json`, the ln B matrix, the readings, ln B per source, the prior sensitivity,
+    Savage–Dickey, details and config.
+    """
     from bayeslag.evidence import equivalent_significance, jeffreys_reading
 
     out = result_json(result)
@@ -466,7 +494,7 @@ def full_json(result: Comparison) -> dict[str, Any]:
 
 
 def reading_changes(result: Comparison) -> dict[str, bool]:
-    """Per model: does the Jeffreys reading of ln B vs the reference change between priors?"""
+    """Per model, whether the Jeffreys reading of ln B vs the reference changes between priors."""
     by_model: dict[str, set[str]] = {}
     for row in result.sensitivity:
         if row["model"] == result.reference:

@@ -107,8 +107,11 @@ def combined_profile(datas: Sequence[EventData], sources: Sequence[SourceModel],
 def lambda_grid(sources: Sequence[SourceCard | SourceModel], kappas: Sequence[float],
                 order: int, num: int = _GRID_POINTS, span: float = _GRID_SPAN,
                 concentration: float = _GRID_CONCENTRATION) -> jax.Array:
-    """Scan grid in λ for a combination: the tightest source's μ range divided by its |κ|
-    (so that λ κ_S stays inside every source's own μ grid)."""
+    """Scan grid in λ for a combination of sources.
+
+    The tightest source's μ range divided by its |κ| (so that λ κ_S stays inside every source's
+    own μ grid).
+    """
     widths = [span * mu_range(s, order) / abs(float(k)) for s, k in
               zip(sources, kappas, strict=True) if float(k) != 0.0]
     if not widths:
@@ -156,6 +159,14 @@ class LagLimits:
     notes: tuple[str, ...] = field(default=())
 
     def to_dict(self) -> dict[str, Any]:
+        """The limits as a plain dict (for JSON output).
+
+        Returns
+        -------
+        dict
+            Every field by name (units as in the class docstring), the tuples ``sources``,
+            ``kappa_star`` and ``notes`` as lists.
+        """
         out = asdict(self)
         out["sources"] = list(self.sources)
         out["kappa_star"] = list(self.kappa_star)

@@ -74,6 +74,7 @@ class EventData(NamedTuple):
 
     @property
     def num_events(self) -> jax.Array:
+        """Number of real (unmasked) events, shape (...): ``mask`` summed over its last axis."""
         return jnp.sum(self.mask, axis=-1)
 
 
@@ -82,7 +83,10 @@ class EventData(NamedTuple):
 
 
 def template_log_density(template: Any, t: jax.Array) -> jax.Array:
-    """log C(t), computed in log space so that far tails stay finite (−inf only where C = 0)."""
+    """The template's log density log C(t).
+
+    Computed in log space so that far tails stay finite (−inf only where C = 0).
+    """
     t = jnp.asarray(t, dtype=jnp.float64)
     if isinstance(template, GaussianPulses):
         mu, sig, amp = (jnp.asarray(x, dtype=jnp.float64) for x in template)
@@ -105,9 +109,12 @@ def template_log_density(template: Any, t: jax.Array) -> jax.Array:
 
 
 def template_density(template: Any, t: jax.Array) -> jax.Array:
-    """C(t) for the likelihood's hot loop: for pulse templates an unrolled sum over the K
-    pulses (one fused elementwise loop per pulse vectorises far better than a (N, K) array
-    reduced over its short last axis); other templates use their own ``density``."""
+    """The template's density C(t) for the likelihood's hot loop.
+
+    For pulse templates an unrolled sum over the K pulses (one fused elementwise loop per pulse
+    vectorises far better than a (N, K) array reduced over its short last axis); other templates
+    use their own ``density``.
+    """
     if isinstance(template, GaussianPulses | AsymmetricGaussianPulses):
         t = jnp.asarray(t, dtype=jnp.float64)
         if isinstance(template, GaussianPulses):
@@ -199,10 +206,10 @@ def signal_normalisation(mu: jax.Array, source: SourceModel, order: int,
     v = lo[:, None] + half * (1.0 + x)
     energy = jnp.exp(v)
     weight = half * w * energy  # dE = E dv
-    dt = delay(energy, mu, 1.0, order, e_ref)
+    dt_s = delay(energy, mu, 1.0, order, e_ref)
     t_min = jnp.asarray(source.t_min, jnp.float64)
     t_max = jnp.asarray(source.t_max, jnp.float64)
-    mass = source.template.integral(t_min - dt, t_max - dt)
+    mass = source.template.integral(t_min - dt_s, t_max - dt_s)
     return jnp.sum(weight * source.spectrum.pdf(energy) * mass)
 
 
@@ -212,7 +219,7 @@ def signal_normalisation(mu: jax.Array, source: SourceModel, order: int,
 
 def log_density_mu(time: jax.Array, energy: jax.Array, mu: jax.Array, source: SourceModel,
                    order: int, log_norm: jax.Array | None = None) -> jax.Array:
-    """log p(t, E | μ) per event (paper eq. realistic_pdf), μ = λ κ_*(z) [s TeV^-I].
+    """Log density log p(t, E | μ) per event (paper eq. realistic_pdf), μ = λ κ_*(z) [s TeV^-I].
 
     With background components the mixture is summed in linear space (the background term
     bounds p from below, so an underflowing pulse tail only leaves the correct background
@@ -251,7 +258,7 @@ def background_density(energy: jax.Array, source: SourceModel) -> jax.Array:
 
 def log_density(time: jax.Array, energy: jax.Array, lam: jax.Array, kappa: jax.Array,
                 source: SourceModel, order: int) -> jax.Array:
-    """log p(t, E | λ) per event for a source at κ_*(z) = ``kappa`` (λ in s TeV^-I)."""
+    """Log density log p(t, E | λ) per event for a source at κ_*(z) = ``kappa`` (λ in s TeV^-I)."""
     return log_density_mu(time, energy, lam * kappa, source, order)
 
 
@@ -273,7 +280,7 @@ def neg2_log_likelihood_mu(mu: jax.Array, data: EventData, source: SourceModel,
 
 def per_event_log_density(lam: jax.Array, data: EventData, source: SourceModel,
                           kappa: jax.Array, order: int) -> jax.Array:
-    """log p per event with padded entries set to 0 (for ArviZ's log_likelihood group)."""
+    """Log density log p per event, padded entries set to 0 (for ArviZ's log_likelihood group)."""
     t, e, mask = _sanitise(data, source)
     return jnp.where(mask, log_density_mu(t, e, lam * kappa, source, order), 0.0)
 
@@ -295,8 +302,10 @@ def combined_neg2_log_likelihood(lam: jax.Array, datas: Sequence[EventData],
 
 
 def profile_function(data: EventData, source: SourceModel, order: int):
-    """μ ↦ L_S(μ) with every λ-independent per-event factor precomputed (same value as
-    :func:`neg2_log_likelihood_mu`; the fast path of the frequentist scans, where only λ varies).
+    """The function μ ↦ L_S(μ) with every λ-independent per-event factor precomputed.
+
+    Same value as :func:`neg2_log_likelihood_mu`; the fast path of the frequentist scans, where
+    only λ varies.
     """
     t, e, mask = _sanitise(data, source)
     lever = delay(e, 1.0, 1.0, order, source.e_ref)  # Δt = μ · lever

@@ -189,6 +189,7 @@ class Prior:
     # -- properties ----------------------------------------------------------------------
     @property
     def is_fixed(self) -> bool:
+        """True for a ``fixed`` prior (a parameter held at a value, not sampled)."""
         return self.kind == "fixed"
 
     @property
@@ -225,6 +226,14 @@ class Prior:
         return f"{self.kind}({inner})"
 
     def to_dict(self) -> dict[str, Any]:
+        """The prior as a plain dict in the form of the prior file.
+
+        Returns
+        -------
+        dict
+            ``{"dist": kind, <parameter>: value, ...}``; infinite bounds are left out and
+            vector parameters are lists.
+        """
         out: dict[str, Any] = {"dist": self.kind}
         for n, v in self.params.items():
             if isinstance(v, float) and math.isinf(v):
@@ -233,8 +242,10 @@ class Prior:
         return out
 
     def check_size(self, size: int | None) -> Prior:
-        """Check vector parameters against a site of ``size`` values (None: a scalar site);
-        scalar parameters broadcast. Returns the prior."""
+        """Check vector parameters against a site of ``size`` values (None: a scalar site).
+
+        Scalar parameters broadcast. Returns the prior.
+        """
         own = self.size
         if own is None:
             return self
@@ -315,7 +326,10 @@ class Prior:
         return lo, hi
 
     def log_pdf_lambda(self, lam: np.ndarray, order: int = 1, H0: float = 73.0) -> np.ndarray:
-        """log p(λ) on a grid (numpy; for the exact 1-D checks). −inf outside the support."""
+        """Log density log p(λ) on a grid (numpy; for the exact 1-D checks).
+
+        −inf outside the support.
+        """
         lam = np.asarray(lam, dtype=np.float64)
         if self.kind == "fixed":
             raise ValueError("a fixed prior has no density")
@@ -378,6 +392,14 @@ class PriorConfig:
         return replace(self, lam=prior)
 
     def to_dict(self) -> dict[str, Any]:
+        """The priors as a plain dict (for provenance and JSON output).
+
+        Returns
+        -------
+        dict
+            ``lambda`` (:meth:`Prior.to_dict` or None), ``parameters`` and ``nuisance`` (the
+            same per name and per source and field) and ``path``.
+        """
         return {
             "lambda": None if self.lam is None else self.lam.to_dict(),
             "parameters": {k: v.to_dict() for k, v in self.parameters.items()},

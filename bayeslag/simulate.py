@@ -118,19 +118,21 @@ def signal_acceptance(model: SourceModel, lam: jax.Array, kappa: jax.Array, orde
     log_lo, log_hi = jnp.log(model.e_min), jnp.log(model.e_max)
     half = 0.5 * (log_hi - log_lo)
     energy = jnp.exp(log_lo + half * (1.0 + x))
-    dt = delay(energy, lam, kappa, order, model.e_ref)
-    inside = model.template.integral(model.t_min - dt, model.t_max - dt)
+    dt_s = delay(energy, lam, kappa, order, model.e_ref)
+    inside = model.template.integral(model.t_min - dt_s, model.t_max - dt_s)
     n_s = jnp.sum(w * half * energy * model.spectrum.pdf(energy) * inside)
     lo, hi = emission_window(model, lam, kappa, order)
     return n_s / model.template.integral(lo, hi)
 
 
-def _realisation(key: jax.Array, count: jax.Array, attempt: jax.Array, model: SourceModel,
+def _realization(key: jax.Array, count: jax.Array, attempt: jax.Array, model: SourceModel,
                  lam: jax.Array, kappa: jax.Array, order: int, num_slots: int,
                  num_candidates: int, background_sizes: tuple[int, ...]
                  ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """One realisation: (time, energy, component) of shape (num_slots,) and a flag that the
-    signal candidates and the background draws sufficed."""
+    """One realisation: (time, energy, component) of shape (num_slots,) and a flag.
+
+    The flag says that the signal candidates and the background draws sufficed.
+    """
     slots = jnp.arange(num_slots)
     mask = slots < count
 
@@ -195,14 +197,14 @@ def _simulate_batch(keys: jax.Array, counts: jax.Array, attempt: jax.Array, mode
 
     def one(args):
         key, count = args
-        return _realisation(key, count, attempt, model, lam, kappa, order, num_slots,
+        return _realization(key, count, attempt, model, lam, kappa, order, num_slots,
                             num_candidates, background_sizes)
 
     return jax.lax.map(one, (keys, counts), batch_size=batch_size)
 
 
 @jax.jit
-def _realisation_keys(key: jax.Array, index: jax.Array) -> jax.Array:
+def _realization_keys(key: jax.Array, index: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, (None, 0))(key, index)
 
 
@@ -246,7 +248,7 @@ def _num_candidates(num_signal_max: int, acceptance: float) -> int:
     return _bucket(math.ceil(1.01 * root * root) + 16)
 
 
-def _batch_size(num_realizations: int, elements_per_realisation: int) -> int | None:
+def _batch_size(num_realizations: int, elements_per_realization: int) -> int | None:
     """Realisations per vmapped chunk of ``lax.map``; None: one at a time (a scan).
 
     On CPU one realisation already holds thousands of elements, and a plain scan compiled
@@ -256,7 +258,7 @@ def _batch_size(num_realizations: int, elements_per_realisation: int) -> int | N
     """
     if jax.default_backend() == "cpu":
         return None
-    return max(1, min(num_realizations, _CHUNK_ELEMENTS // max(elements_per_realisation, 1)))
+    return max(1, min(num_realizations, _CHUNK_ELEMENTS // max(elements_per_realization, 1)))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -316,10 +318,12 @@ class SimulatedBatch:
 
     @property
     def num_realizations(self) -> int:
+        """Number of realisations R (rows of the arrays)."""
         return int(self.time.shape[0])
 
     @property
     def num_slots(self) -> int:
+        """Number of event slots per realisation (columns; ``mask`` marks the real events)."""
         return int(self.time.shape[1])
 
     @property
@@ -338,8 +342,10 @@ class SimulatedBatch:
                          notes=notes)
 
     def event_list(self, i: int) -> Any:
-        """Realisation ``i`` as a :class:`bayeslag.events.EventList` (real events, sorted by
-        time)."""
+        """Realisation ``i`` as a :class:`bayeslag.events.EventList`.
+
+        Real events only, sorted by time.
+        """
         from bayeslag.events import EventList
 
         if not -self.num_realizations <= i < self.num_realizations:
@@ -352,8 +358,11 @@ class SimulatedBatch:
                          meta=self._meta((f"realisation {i} of {self.num_realizations}",)))
 
     def to_event_list(self) -> Any:
-        """All realisations as one :class:`bayeslag.events.EventList` with a ``realization``
-        column (real events only; realisation by realisation, each sorted by time)."""
+        """All realisations as one :class:`bayeslag.events.EventList`.
+
+        It has a ``realization`` column; real events only, realisation by realisation, each
+        sorted by time.
+        """
         from bayeslag.events import EventList
 
         rows = np.broadcast_to(np.arange(self.num_realizations)[:, None], self.mask.shape)
@@ -434,7 +443,7 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
     key, seed = as_key(rng_key), int_seed(rng_key)
     if key.shape != ():
         raise ValueError(f"rng_key must be one key or an int seed, got shape {key.shape}")
-    keys = _realisation_keys(key, jnp.arange(num_realizations))
+    keys = _realization_keys(key, jnp.arange(num_realizations))
     if mode == "fixed":
         counts = np.full(num_realizations, num_events, dtype=np.int32)
         num_slots = num_events

@@ -28,8 +28,10 @@ def _binomial_interval(k: int, n: int) -> list[float]:
 def coverage_and_bias(sources: Sequence[str], model: str, lam_true: float, *, boost: float,
                       num_realizations: int, seed: int, analysis_models: Sequence[str] | None
                       = None, chunk_size: int = 50) -> dict[str, Any]:
-    """Simulate ``num_realizations`` data sets per source with λ = ``lam_true`` under ``model``
-    and analyse them with each card of ``analysis_models`` (default: ``model``).
+    """Coverage and bias of the frequentist interval and of λ_min, by simulation.
+
+    Simulate ``num_realizations`` data sets per source with λ = ``lam_true`` under ``model`` and
+    analyse them with each card of ``analysis_models`` (default: ``model``).
 
     Returns, per source (and combined when several sources are given) and per analysis card:
     the coverage of [λ_lim,low, λ_lim,high] for ``lam_true`` with its exact (Clopper–Pearson)

@@ -391,7 +391,7 @@ def test_realisation_does_not_depend_on_batch_size():
     assert np.array_equal(three.time, five.time[:3])
     assert np.array_equal(three.energy, five.energy[:3])
     key = as_key(7)
-    keys = sim._realisation_keys(key, jnp.arange(4))
+    keys = sim._realization_keys(key, jnp.arange(4))
     model, counts = LAT.model(), jnp.full(4, 60, jnp.int32)
     args = (keys, counts, jnp.int32(0), model, jnp.float64(10.0), jnp.float64(1.0))
     static = dict(order=1, num_slots=60, num_candidates=128, background_sizes=())

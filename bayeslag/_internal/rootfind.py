@@ -163,5 +163,8 @@ def hermite_interpolant(grid: jax.Array, values: jax.Array, derivatives: jax.Arr
 
 def values_and_derivatives(f: Callable[[jax.Array], jax.Array], grid: jax.Array
                            ) -> tuple[jax.Array, jax.Array]:
-    """f and f' on a grid by forward mode, one grid point at a time (memory ~ one evaluation)."""
+    """Values and derivatives (f, f') on a grid by forward mode, one grid point at a time.
+
+    Memory ~ one evaluation.
+    """
     return jax.lax.map(lambda x: _value_and_derivative(f, x), grid)

@@ -67,7 +67,10 @@ def resolve_unit(found: str | None, option: str | u.UnitBase | None, *, path: An
 
 
 def convert(values: np.ndarray, unit: u.UnitBase, target: u.UnitBase) -> np.ndarray:
-    """values [unit] → [target]; an exact integer ratio is applied as such (correct rounding)."""
+    """Values in ``unit`` converted to ``target`` ([unit] → [target]).
+
+    An exact integer ratio is applied as such (a division by it, for correct rounding).
+    """
     if unit == target:
         return values
     inverse = float(target.to(unit))

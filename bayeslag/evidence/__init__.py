@@ -1,5 +1,6 @@
-"""Marginal likelihoods (evidences) of a :class:`~bayeslag.numpyro_models.LagModel` and Bayes
-factors between models.
+"""Marginal likelihoods (evidences) of lag models and Bayes factors between models.
+
+The models are :class:`~bayeslag.numpyro_models.LagModel` instances.
 
 ln Z = ln ∫ L(D | θ) p(θ) dθ with every constant included: the priors are normalised
 distributions (numpyro's ``log_prob``), the likelihood is the normalised unbinned density of

@@ -1,7 +1,9 @@
-"""Bayes factors between two evidences and their readings: :class:`BayesFactor`,
-:func:`bayes_factor` (ln B_ab = ln Z_a − ln Z_b, errors added in quadrature),
-:func:`jeffreys_reading` (the Kass & Raftery 1995 scale) and :func:`equivalent_significance`
-(a Gaussian-equivalent number of σ under a labelled convention)."""
+"""Bayes factors between two evidences and their readings.
+
+:class:`BayesFactor`, :func:`bayes_factor` (ln B_ab = ln Z_a − ln Z_b, errors added in
+quadrature), :func:`jeffreys_reading` (the Kass & Raftery 1995 scale) and
+:func:`equivalent_significance` (a Gaussian-equivalent number of σ under a labelled convention).
+"""
 
 from __future__ import annotations
 
@@ -44,6 +46,14 @@ class BayesFactor:
         return jeffreys_reading(self.log_bayes_factor, (self.model_a, self.model_b))
 
     def to_dict(self) -> dict[str, Any]:
+        """The Bayes factor as a plain dict (for JSON output).
+
+        Returns
+        -------
+        dict
+            ``log_bayes_factor``, ``error``, ``model_a``, ``model_b``, ``method``, ``reading``
+            (:attr:`reading`) and a copy of ``details``.
+        """
         return {"log_bayes_factor": self.log_bayes_factor, "error": self.error,
                 "model_a": self.model_a, "model_b": self.model_b, "method": self.method,
                 "reading": self.reading, "details": dict(self.details)}
@@ -51,8 +61,10 @@ class BayesFactor:
 
 def bayes_factor(result_a: EvidenceResult, result_b: EvidenceResult, *, model_a: str = "a",
                  model_b: str = "b") -> BayesFactor:
-    """ln B_ab = ln Z_a − ln Z_b, error √(σ_a² + σ_b²) (the two estimates independent; for
-    bridge or nested estimates from the same draws this is not so — compute them separately).
+    """The Bayes factor ln B_ab = ln Z_a − ln Z_b of two evidence estimates.
+
+    Its error is √(σ_a² + σ_b²) (the two estimates independent; for bridge or nested estimates
+    from the same draws this is not so — compute them separately).
     """
     lnb = result_a.log_evidence - result_b.log_evidence
     err = math.hypot(result_a.log_evidence_error, result_b.log_evidence_error)

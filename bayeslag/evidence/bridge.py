@@ -1,7 +1,9 @@
-"""Bridge sampling of ln Z (Meng & Wong 1996; the iterative scheme of Gronau et al. 2017) from
-NUTS draws mapped to numpyro's unconstrained space, with a multivariate normal proposal and
-the relative mean-square error of Frühwirth-Schnatter (2004) (``method="bridge"``; see
-:mod:`bayeslag.evidence`); also the posterior draws and the bulk ESS it shares."""
+"""Bridge sampling of ln Z from NUTS draws (``method="bridge"``; see :mod:`bayeslag.evidence`).
+
+Meng & Wong 1996, with the iterative scheme of Gronau et al. 2017: the NUTS draws are mapped to
+numpyro's unconstrained space, with a multivariate normal proposal and the relative mean-square
+error of Frühwirth-Schnatter (2004). Also the posterior draws and the bulk ESS it shares.
+"""
 
 from __future__ import annotations
 
@@ -24,8 +26,11 @@ __all__ = ["bridge_evidence", "ess", "posterior_draws"]
 def posterior_draws(model: LagModel, data: ModelData, posterior: Any, rng_key: Any,
                     num_warmup: int, num_samples: int, num_chains: int
                     ) -> tuple[Any, float]:
-    """(posterior, 0.0) when NUTS draws are given, else (NUTS draws of the model and data by
-    :func:`bayeslag.inference.sample`, the seconds it took)."""
+    """The NUTS draws to use and the seconds it took to draw them.
+
+    (posterior, 0.0) when NUTS draws are given, else (NUTS draws of the model and data by
+    :func:`bayeslag.inference.sample`, the seconds it took).
+    """
     if posterior is not None:
         return posterior, 0.0
     from bayeslag.inference import sample
@@ -53,7 +58,7 @@ def ess(values: np.ndarray) -> float:
 def bridge_evidence(model: LagModel, data: ModelData, *, rng_key: Any, posterior: Any,
                     num_warmup: int, num_samples: int, num_chains: int,
                     num_proposal: int | None, max_iter: int, tol: float) -> EvidenceResult:
-    """ln Z by bridge sampling (``log_evidence(..., method="bridge")``)."""
+    """Log evidence by bridge sampling (``log_evidence(..., method="bridge")``)."""
     t_total = time.perf_counter()
     dens = model_densities(model)
     tree, t_nuts = posterior_draws(model, data, posterior, rng_key, num_warmup, num_samples,

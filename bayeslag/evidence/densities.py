@@ -1,7 +1,10 @@
-"""The log densities of a model in numpyro's unconstrained space: :class:`Densities` maps flat
-vectors to the model's sites and back, and gives the jitted log joint, potential energy, prior
-and likelihood (with a fast path for λ-only models); :func:`model_densities` caches one per
-model, :func:`as_data` turns event data into the model's data."""
+"""The log densities of a model in numpyro's unconstrained space.
+
+:class:`Densities` maps flat vectors to the model's sites and back, and gives the jitted log
+joint, potential energy, prior and likelihood (with a fast path for λ-only models);
+:func:`model_densities` caches one per model, :func:`as_data` turns event data into the model's
+data.
+"""
 
 from __future__ import annotations
 
@@ -25,8 +28,10 @@ __all__ = ["Densities", "as_data", "model_densities"]
 
 
 def as_data(model: LagModel, data: ModelData | Sequence[EventData] | EventData) -> ModelData:
-    """The model's data (:meth:`LagModel.data`) of event data (one per source); model data
-    pass through unchanged."""
+    """The model's data (:meth:`LagModel.data`) of event data (one per source).
+
+    Model data pass through unchanged.
+    """
     if isinstance(data, ModelData) or not isinstance(model, LagModel):
         return data  # (duck-typed models, e.g. the toy models of the tests, take any pytree)
     if isinstance(data, EventData):
@@ -36,8 +41,11 @@ def as_data(model: LagModel, data: ModelData | Sequence[EventData] | EventData) 
 
 def _split_log_density(model: LagModel, values: Mapping[str, Any], data: ModelData
                        ) -> tuple[jax.Array, jax.Array]:
-    """(log prior, log likelihood) of constrained site values: the sum of the latent sites'
-    ``log_prob`` and the sum of the observed (factor) sites of one trace of the model."""
+    """(log prior, log likelihood) of constrained site values.
+
+    The sum of the latent sites' ``log_prob`` and the sum of the observed (factor) sites of one
+    trace of the model.
+    """
     from numpyro.handlers import substitute, trace
 
     tr = trace(substitute(model, data=dict(values))).get_trace(data)
@@ -73,6 +81,19 @@ class Densities:
 
     # flat vector <-> dict of sites
     def unflatten(self, x: jax.Array) -> dict[str, jax.Array]:
+        """The site values of one flat vector (constrained or unconstrained).
+
+        Parameters
+        ----------
+        x : jax.Array
+            Flat vector of shape ``(dim,)``: the sites' values concatenated in :attr:`sites`
+            order.
+
+        Returns
+        -------
+        dict of str to jax.Array
+            Site name → its slice of ``x``, reshaped to the site's shape.
+        """
         out, i = {}, 0
         for s in self.sites:
             n = self.sizes[s.name]
@@ -107,6 +128,18 @@ class Densities:
         return np.asarray(jnp.concatenate(zs, axis=-1))
 
     def unflatten_batch(self, x: jax.Array) -> dict[str, jax.Array]:
+        """The site values of a batch of flat vectors (constrained or unconstrained).
+
+        Parameters
+        ----------
+        x : jax.Array
+            Flat vectors of shape ``(n, dim)``.
+
+        Returns
+        -------
+        dict of str to jax.Array
+            Site name → its columns of ``x``, reshaped to ``(n, *shape)`` of the site.
+        """
         out, i = {}, 0
         for s in self.sites:
             n = self.sizes[s.name]
@@ -115,21 +148,55 @@ class Densities:
         return out
 
     def split(self, x: jax.Array, data: ModelData) -> tuple[jax.Array, jax.Array]:
+        """(log prior, log likelihood) at a constrained flat vector.
+
+        Parameters
+        ----------
+        x : jax.Array
+            Constrained flat vector of shape ``(dim,)``.
+        data : ModelData
+            The model's data (:func:`as_data`).
+
+        Returns
+        -------
+        tuple of jax.Array
+            The sum of the latent sites' ``log_prob`` and the sum of the observed (factor)
+            sites of one trace of the model.
+        """
         return _split_log_density(self.model, self.unflatten(x), data)
 
     def log_joint(self, x: jax.Array, data: ModelData) -> jax.Array:
+        """Log joint density, log prior + log likelihood, at a constrained flat vector.
+
+        Parameters
+        ----------
+        x : jax.Array
+            Constrained flat vector of shape ``(dim,)`` (no Jacobian is added).
+        data : ModelData
+            The model's data (:func:`as_data`).
+
+        Returns
+        -------
+        jax.Array
+            Scalar log joint density (:meth:`split` summed).
+        """
         lp, ll = self.split(x, data)
         return lp + ll
 
     def potential_lambda(self, z: jax.Array, data: ModelData) -> jax.Array:
-        """−(log likelihood + log prior + log|J|) from the model's own pieces (λ-only models;
-        equal to :meth:`potential`, checked at one draw by the bridge estimator)."""
+        """−(log likelihood + log prior + log|J|) from the model's own pieces (λ-only models).
+
+        Equal to :meth:`potential`, checked at one draw by the bridge estimator.
+        """
         x, logj = self.constrain(z)
         return -(self.log_joint(x, data) + logj)
 
     def potential(self, z: jax.Array, data: ModelData) -> jax.Array:
-        """numpyro's potential energy (−log density in the unconstrained space, Jacobian
-        included) of an unconstrained flat vector."""
+        """The potential energy of numpyro at an unconstrained flat vector.
+
+        This is −log density in the unconstrained space, Jacobian included
+        (``numpyro.infer.util.potential_energy``).
+        """
         from numpyro.infer.util import potential_energy
 
         return potential_energy(self.model, (data,), {}, self.unflatten(z))
@@ -145,12 +212,14 @@ class Densities:
         return self.split(x, data)[1]
 
     def lambda_only_log_joint(self, x: np.ndarray, data: ModelData) -> np.ndarray:
-        """Fast path of the log joint for λ-only models on (n, 1) points: the likelihood
-        Σ_S log L_S(λ κ_S) mapped over the points in one jitted call (the model's own
-        ``log_likelihood``; its λ-independent per-event factors are computed once per batch;
-        compiled once for all cards of the same sources and order), the prior from the
-        site's distribution; for the ``loguniform_scale`` prior the two signs are summed with
-        ½ each, as in the model."""
+        """Fast path of the log joint for λ-only models on (n, 1) points.
+
+        The likelihood Σ_S log L_S(λ κ_S) is mapped over the points in one jitted call (the
+        model's own ``log_likelihood``; its λ-independent per-event factors are computed once
+        per batch; compiled once for all cards of the same sources and order), the prior comes
+        from the site's distribution; for the ``loguniform_scale`` prior the two signs are
+        summed with ½ each, as in the model.
+        """
         model = self.model
         u = np.asarray(x, dtype=np.float64).reshape(-1)
         site = self.sites[0]

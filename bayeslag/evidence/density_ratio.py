@@ -1,6 +1,8 @@
-"""The Savage–Dickey density ratio: ln B_01 of the no-lag model (λ = 0) against a λ-only model,
-from the posterior density at λ = 0 (a kernel density estimate of NUTS draws, or exact by
-quadrature) over the prior density there."""
+"""The Savage–Dickey density ratio: ln B_01 of the no-lag model (λ = 0) against a λ-only model.
+
+It is the posterior density at λ = 0 (a kernel density estimate of NUTS draws, or exact by
+quadrature) over the prior density there.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
-"""The entry points: :func:`log_evidence` (ln Z of a model for one data set by the chosen
-estimator) and :func:`no_lag_log_evidence` (the exact ln Z of the no-lag model, λ = 0)."""
+"""The entry points of the evidence estimators.
+
+:func:`log_evidence` (ln Z of a model for one data set by the chosen estimator) and
+:func:`no_lag_log_evidence` (the exact ln Z of the no-lag model, λ = 0).
+"""
 
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ __all__ = ["log_evidence", "no_lag_log_evidence"]
 
 def no_lag_log_evidence(model: LagModel, data: ModelData | Sequence[EventData]
                         ) -> EvidenceResult:
-    """ln Z of the no-lag model: λ = 0, every other parameter at its fixed value.
+    """Log evidence of the no-lag model: λ = 0, every other parameter at its fixed value.
 
     There is nothing to integrate, so ln Z = Σ_S log L_S(0) exactly (the normalised
     likelihood at λ = 0). ``model`` supplies the sources and fixed parameters; its λ prior and

@@ -1,7 +1,9 @@
-"""Nested sampling of ln Z with blackjax's nested slice sampler on the unconstrained space
-(prior draws as initial live points; ln Z and its error from simulated shrinkage sequences;
-``method="nested"``, see :mod:`bayeslag.evidence`); the jitted step function is cached per
-model, data shapes and settings."""
+"""Nested sampling of ln Z with blackjax's nested slice sampler on the unconstrained space.
+
+Prior draws are the initial live points; ln Z and its error come from simulated shrinkage
+sequences (``method="nested"``, see :mod:`bayeslag.evidence`); the jitted step function is
+cached per model, data shapes and settings.
+"""
 
 from __future__ import annotations
 
@@ -74,7 +76,7 @@ _NESTED: dict[Any, tuple[LagModel, _NestedRunner]] = {}
 def nested_evidence(model: LagModel, data: ModelData, *, rng_key: Any, num_live: int,
                     num_delete: int | None, num_inner_steps: int | None, termination: float,
                     max_dead: int | None, num_shrinkage: int) -> EvidenceResult:
-    """ln Z by nested slice sampling (``log_evidence(..., method="nested")``)."""
+    """Log evidence by nested slice sampling (``log_evidence(..., method="nested")``)."""
     from blackjax.ns.base import NSInfo
     from blackjax.ns.utils import log_weights
 

@@ -1,7 +1,10 @@
-"""Deterministic quadrature of likelihood × prior in the sampled coordinates (1 or 2 scalar
-dimensions): a prior scan, a safeguarded Newton search for the mode, a region of the posterior
-mass with negligible tails, and nested trapezoid / tanh-sinh rules refined until two levels
-agree (the ground-truth estimator, ``method="quadrature"``; see :mod:`bayeslag.evidence`)."""
+"""Deterministic quadrature of ln Z, the ground-truth estimator (``method="quadrature"``).
+
+Likelihood × prior is integrated in the sampled coordinates (1 or 2 scalar dimensions): a prior
+scan, a safeguarded Newton search for the mode, a region of the posterior mass with negligible
+tails, and nested trapezoid / tanh-sinh rules refined until two levels agree (see
+:mod:`bayeslag.evidence`).
+"""
 
 from __future__ import annotations
 
@@ -119,7 +122,7 @@ def _newton(fgh: Callable, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
 
 def quadrature_evidence(model: LagModel, data: ModelData, *, scan: int | None = None,
                         tol: float = 1e-8, max_level: int | None = None) -> EvidenceResult:
-    """ln Z by deterministic quadrature (``log_evidence(..., method="quadrature")``)."""
+    """Log evidence by deterministic quadrature (``log_evidence(..., method="quadrature")``)."""
     t0 = time.perf_counter()
     dens = model_densities(model)
     d = dens.dim

@@ -1,6 +1,8 @@
-"""The result of one evidence estimate: :class:`EvidenceResult` (ln Z, its error and the
-estimator's details) and :data:`METHODS`, the names of the estimators of
-:func:`bayeslag.evidence.log_evidence`."""
+"""The result of one evidence estimate and the names of the estimators.
+
+:class:`EvidenceResult` (ln Z, its error and the estimator's details) and :data:`METHODS`, the
+names of the estimators of :func:`bayeslag.evidence.log_evidence`.
+"""
 
 from __future__ import annotations
 

@@ -73,7 +73,7 @@ from bayeslag.inference.diagnostics import (
     fit_summary,
     lambda_summary,
     sampled_variables,
-    summarize,
+    summarize,  # noqa: F401  (the old name of fit_summary)
 )
 from bayeslag.inference.grid import GridPosterior, grid_posterior
 from bayeslag.inference.nuts import (
@@ -97,6 +97,5 @@ __all__ = [
     "sample",
     "sample_batch",
     "sampled_variables",
-    "summarize",
     "write_posterior",
 ]

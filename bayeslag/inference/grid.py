@@ -48,6 +48,7 @@ class GridPosterior:
         return np.interp(q, mid, self.lam)
 
     def mean(self) -> float:
+        """Posterior mean of λ [s TeV^-I]: Σ weight × λ over the nodes."""
         return float(np.sum(self.weight * self.lam))
 
     def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:

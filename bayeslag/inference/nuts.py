@@ -64,8 +64,10 @@ class _Compiled:
             model, inv_transforms, replay_model=deterministic, dynamic_args=True)
 
         def initial_z(key):
-            """numpyro's init_to_median: the median of 15 prior draws of each site, mapped to
-            the unconstrained space."""
+            """Initial unconstrained point in the manner of numpyro's ``init_to_median``.
+
+            The median of 15 prior draws of each site, mapped to the unconstrained space.
+            """
             z = {}
             for k, (name, d) in zip(jax.random.split(key, len(dists)), dists.items(),
                                     strict=True):

@@ -158,10 +158,12 @@ def _plots(result: Comparison, out: Path) -> dict[str, str]:
 
 def write_comparison_report(result: Comparison, out_dir: str | Path,
                  command: Sequence[str] | None = None) -> dict[str, Path]:
-    """Write ``report.md``, ``report.html``, ``comparison.json`` (everything),
-    ``evidence.json`` (the ``--json`` object), ``evidence.csv``, ``prior_sensitivity.csv``,
-    the plots and ``provenance.json`` into ``out_dir``."""
+    """Write the comparison report and its tables, plots and provenance into ``out_dir``.
 
+    The files are ``report.md``, ``report.html``, ``comparison.json`` (everything),
+    ``evidence.json`` (the ``--json`` object), ``evidence.csv``, ``prior_sensitivity.csv``, the
+    plots and ``provenance.json``.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     full = full_json(result)

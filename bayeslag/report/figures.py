@@ -73,8 +73,10 @@ def plot_kappa(path: str | Path, models: Sequence[str] = PAPER_MODELS,
 
 def plot_light_curve(events, bin_width_s: float, path: str | Path, *, title: str = "",
                      attribution: str = "") -> list[Path]:
-    """Counts per bin of an event list against time (minutes from the first event), with
-    Poisson error bars; empty bins between runs are left out."""
+    """Light curve: counts per bin of an event list against time, with Poisson error bars.
+
+    Time in minutes from the first event; empty bins between runs are left out.
+    """
     from bayeslag.events import light_curve
 
     edges, counts = light_curve(events, bin_width_s)

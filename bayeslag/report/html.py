@@ -6,8 +6,10 @@ import html
 
 
 def markdown_to_html(markdown: str, title: str) -> str:
-    """A small self-contained HTML rendering of the report's Markdown (tables, headings,
-    images, paragraphs) — no Markdown library needed."""
+    """A small self-contained HTML rendering of the report's Markdown.
+
+    Tables, headings, images, paragraphs — no Markdown library needed.
+    """
     out = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>"
            f"{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;"
            "max-width:75em}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px "

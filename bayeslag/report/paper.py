@@ -38,8 +38,11 @@ def _err(row: Mapping[str, Any], key: str) -> tuple[float, float, float]:
 
 
 def plot_fig2(tables: Any, path: str | Path) -> list[Path]:
-    """Fig. 2: median subluminal Λ limits [E_P] against redshift, per card; rows standard /
-    boosted, columns frequentist / Bayesian; the rightmost point is all sources combined."""
+    """Fig. 2: median subluminal Λ limits [E_P] against redshift, per card.
+
+    Rows standard / boosted, columns frequentist / Bayesian; the rightmost point is all sources
+    combined.
+    """
     import matplotlib.pyplot as plt
 
     from bayeslag.report.figures import save_figure
@@ -126,8 +129,10 @@ def plot_fig3(tables: Any, path: str | Path) -> list[Path]:
 
 
 def plot_fig4(tables: Any, path: str | Path) -> list[Path]:
-    """Fig. 4: discrimination of each card against the reference, AGN / GRB / all sources:
-    the paper's likelihood-ratio significance and ln B (quadrature)."""
+    """Fig. 4: discrimination of each card against the reference, AGN / GRB / all sources.
+
+    The paper's likelihood-ratio significance and ln B (quadrature).
+    """
     import matplotlib.pyplot as plt
 
     from bayeslag.report.figures import save_figure
@@ -206,6 +211,32 @@ def _lambda_note(cfg: Mapping[str, Any]) -> str:
 
 def paper_report_markdown(tables: Any, checks: Sequence[Check], figures: Mapping[str, str],
             record: Mapping[str, Any], timings: Mapping[str, Any]) -> str:
+    """The Markdown of the ``bayeslag reproduce`` report (``report.md``).
+
+    A header with the run's configuration and how many of the paper's statements agree, then per
+    figure its caption, image, the table of medians and 16–84 % ranges and the statements of
+    the paper with this run's values, then the timings and the provenance.
+
+    Parameters
+    ----------
+    tables : StudyTables
+        The aggregated study tables (:mod:`bayeslag.study.tables`).
+    checks : sequence of Check
+        The paper's statements checked against the tables
+        (:func:`bayeslag.report.paper_checks.paper_checks`).
+    figures : mapping of str to str
+        Figure stem (``fig1_kappa``, ``fig2_limits``, ...) → image file name, relative to the
+        report; a missing stem links ``<stem>.png``.
+    record : mapping
+        The provenance record (``command``, ``git_revision``, ``versions``, ...).
+    timings : mapping
+        Seconds per stage, shown as JSON.
+
+    Returns
+    -------
+    str
+        The report, lines joined by newlines.
+    """
     cfg = tables.config
     by_fig: dict[str, list[Check]] = {}
     for c in checks:
@@ -221,7 +252,7 @@ def paper_report_markdown(tables: Any, checks: Sequence[Check], figures: Mapping
         f"{', '.join(cfg['sources'])}; cards {', '.join(cfg['models'])}; H0 = {cfg['H0']}, "
         f"Ωm = {cfg['Om0']}; injected λ = {cfg['lambda_injected']:.4f} s/TeV "
         f"({cfg['injected_model']}{_lambda_note(cfg)}); "
-        f"λ prior: {cfg['prior']} (see `bayeslag/study.py`).", "",
+        f"λ prior: {cfg['prior']} (see `bayeslag.study`).", "",
         f"**{n_ok} of {len(checks)} statements of the paper agree with this run** (each "
         "computed from the tables with the criterion shown; the source cards are "
         "approximations of the paper's, so numbers are expected to differ where the cards "

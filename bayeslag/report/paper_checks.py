@@ -22,9 +22,11 @@ def first_row(tables: Any, **where: Any) -> dict[str, Any] | None:
 
 
 class Check(dict):
-    """One statement of the paper: ``figure``, ``statement`` (the paper's words), ``paper``
-    (its number, if any), ``ours`` (from the tables), ``criterion`` and ``agrees`` (bool, or
-    None when the run lacks the data)."""
+    """One statement of the paper, checked against this run's tables.
+
+    Keys ``figure``, ``statement`` (the paper's words), ``paper`` (its number, if any), ``ours``
+    (from the tables), ``criterion`` and ``agrees`` (bool, or None when the run lacks the data).
+    """
 
 
 def _check(figure: str, statement: str, paper: Any, ours: Any, criterion: str,

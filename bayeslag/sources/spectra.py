@@ -44,7 +44,7 @@ class PowerLaw(NamedTuple):
         return beta * log_lo + jnp.log(width) + jnp.log(exprel(beta * width))
 
     def log_pdf(self, energy: jax.Array) -> jax.Array:
-        """log of the normalised density [log TeV^-1]; −inf outside [e_min, e_max]."""
+        """Logarithm of the normalised density [log TeV^-1]; −inf outside [e_min, e_max]."""
         e = f64(energy)
         inside = (e >= f64(self.e_min)) & (e <= f64(self.e_max))
         es = jnp.where(inside, e, f64(self.e_min))
@@ -119,7 +119,7 @@ class PowerLawCutoff(NamedTuple):
                                 f64(self.index), f64(self.e_cut))
 
     def log_pdf(self, energy: jax.Array) -> jax.Array:
-        """log of the normalised density [log TeV^-1]; −inf outside [e_min, e_max]."""
+        """Logarithm of the normalised density [log TeV^-1]; −inf outside [e_min, e_max]."""
         e = f64(energy)
         inside = (e >= f64(self.e_min)) & (e <= f64(self.e_max))
         es = jnp.where(inside, e, f64(self.e_min))
@@ -138,9 +138,12 @@ class PowerLawCutoff(NamedTuple):
         return part / self._norm()
 
     def sample(self, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
-        """Exact draws [TeV]: power-law proposals accepted with probability
-        exp(−(E − e_min)/e_cut) ≤ 1, repeated (``lax.while_loop``) until every slot holds an
-        accepted draw. The expected number of rounds grows like log(size)/acceptance."""
+        """Exact draws [TeV] by rejection from power-law proposals.
+
+        Proposals are accepted with probability exp(−(E − e_min)/e_cut) ≤ 1, repeated
+        (``lax.while_loop``) until every slot holds an accepted draw. The expected number of
+        rounds grows like log(size)/acceptance.
+        """
         shape = tuple(shape)
         proposal = PowerLaw(self.index, self.e_min, self.e_max)
         e_min, e_cut = f64(self.e_min), f64(self.e_cut)

@@ -84,8 +84,10 @@ class GaussianPulses(NamedTuple):
 
     def sample(self, key: jax.Array, shape: tuple[int, ...], lo: jax.Array,
                hi: jax.Array) -> jax.Array:
-        """Exact draws from C restricted to [lo, hi] [s]: a pulse ∝ its mass there, then a
-        truncated normal."""
+        """Exact draws from C restricted to [lo, hi] [s].
+
+        A pulse is chosen ∝ its mass there, then a truncated normal drawn.
+        """
         mu, sig, _ = self._params()
         z_lo = (f64(lo) - mu) / sig
         z_hi = (f64(hi) - mu) / sig
@@ -156,8 +158,11 @@ class AsymmetricGaussianPulses(NamedTuple):
 
     def sample(self, key: jax.Array, shape: tuple[int, ...], lo: jax.Array,
                hi: jax.Array) -> jax.Array:
-        """Exact draws from C restricted to [lo, hi] [s]: one of the 2K half-normal pieces ∝
-        its mass there, then a truncated normal inside that piece."""
+        """Exact draws from C restricted to [lo, hi] [s].
+
+        One of the 2K half-normal pieces is chosen ∝ its mass there, then a truncated normal
+        drawn inside that piece.
+        """
         p, sr, sd, _ = self._params()
         lo, hi = f64(lo), f64(hi)
         rise, decay = self._piece_terms(lo, hi)
@@ -290,8 +295,10 @@ class Tabulated(NamedTuple):
 
     def sample(self, key: jax.Array, shape: tuple[int, ...], lo: jax.Array,
                hi: jax.Array) -> jax.Array:
-        """Exact draws from C restricted to [lo, hi] by the inverse of the piecewise-linear
-        CDF [s]."""
+        """Exact draws from C restricted to [lo, hi] [s].
+
+        By the inverse of the piecewise-linear CDF.
+        """
         edges, h, cum = self._cumulative()
         lo_c = jnp.clip(f64(lo), edges[0], edges[-1])
         hi_c = jnp.clip(f64(hi), edges[0], edges[-1])

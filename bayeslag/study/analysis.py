@@ -1,7 +1,9 @@
-"""Stage 2 of the study: every card's results from the C¹ cubic Hermite interpolants of the
-stage-1 grids, for each source and combination of one block (:func:`analysis_chunk`): the
-frequentist λ_min and limits, and the posterior of λ by two-pass trapezoid quadrature (its
-quantiles, mean and ln Z)."""
+"""Stage 2 of the study: every card's results from the interpolated stage-1 grids.
+
+The C¹ cubic Hermite interpolants of the stage-1 grids give, for each source and combination of
+one block (:func:`analysis_chunk`), the frequentist λ_min and limits, and the posterior of λ by
+two-pass trapezoid quadrature (its quantiles, mean and ln Z).
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
-"""The study's configuration: :class:`StudyConfig` (everything that determines its numbers,
-frozen and hashed into its directory), the constants of its grids and batches, the paper's
-sources and combinations, and the two errors of a study directory (:class:`StudyConfigMismatch`,
-:class:`StudyIncomplete`)."""
+"""The study's configuration, the constants of its grids and the errors of a study directory.
+
+:class:`StudyConfig` (everything that determines its numbers, frozen and hashed into its
+directory), the constants of its grids and batches, the paper's sources and combinations, and
+the two errors of a study directory (:class:`StudyConfigMismatch`, :class:`StudyIncomplete`).
+"""
 
 from __future__ import annotations
 
@@ -208,6 +210,7 @@ class StudyConfig:
 
     @property
     def cosmology(self) -> Cosmology:
+        """The flat ΛCDM cosmology of ``H0`` [km s^-1 Mpc^-1] and ``Om0``."""
         return Cosmology.flat(self.H0, self.Om0)
 
     @property
@@ -219,6 +222,7 @@ class StudyConfig:
 
     @property
     def num_blocks(self) -> int:
+        """Number of blocks of ``chunk_size`` realisations (the last one may be partial)."""
         return -(-self.realizations // self.chunk_size)
 
     @property
@@ -253,6 +257,19 @@ class StudyConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StudyConfig:
+        """The configuration of a dictionary written by :meth:`to_dict` (e.g. ``config.json``).
+
+        Parameters
+        ----------
+        data : mapping
+            The fields; the derived entries ``lambda_injected``, ``format``, ``inner_batch`` and
+            ``hash`` are ignored, ``combinations`` may be lists.
+
+        Returns
+        -------
+        StudyConfig
+            The configuration, validated as when built in code.
+        """
         fields_ = {k: v for k, v in data.items()
                    if k not in ("lambda_injected", "format", "inner_batch", "hash")}
         if "combinations" in fields_:

@@ -1,6 +1,9 @@
-"""Where the study's chunks are computed: in this process (:class:`LocalExecutor`) or on a
-dask.distributed cluster (:class:`DaskExecutor`), both yielding results as they finish; and the
-progress bars, counted in estimated work per chunk."""
+"""Where the study's chunks are computed, and the progress bars.
+
+In this process (:class:`LocalExecutor`) or on a dask.distributed cluster
+(:class:`DaskExecutor`), both yielding results as they finish; the progress bars are counted in
+estimated work per chunk.
+"""
 
 from __future__ import annotations
 
@@ -16,15 +19,45 @@ __all__ = ["DaskExecutor", "LocalExecutor", "analysis_work", "grid_work", "progr
 
 
 class LocalExecutor:
+    """Executor that computes the chunks one after the other in this process."""
+
     def map_unordered(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+        """Compute ``fn(*a)`` for each ``a`` of ``args``, in order.
+
+        Parameters
+        ----------
+        fn : callable
+            The chunk function.
+        args : sequence of tuple
+            The positional arguments of each call.
+
+        Yields
+        ------
+        tuple of (int, object)
+            The index of the arguments in ``args`` and the result, as each call finishes.
+        """
         for i, a in enumerate(args):
             yield i, fn(*a)
 
     def close(self) -> None:
+        """No-op: a local executor holds no resources (the interface of :class:`DaskExecutor`)."""
         pass
 
 
 class DaskExecutor:
+    """Executor that computes the chunks on a dask.distributed cluster.
+
+    Parameters
+    ----------
+    address : str or None
+        Address of a running scheduler; None starts a :class:`distributed.LocalCluster` of
+        ``n_workers`` single-threaded workers.
+    n_workers : int
+        Number of workers of the local cluster (ignored with ``address``).
+    processes : bool
+        Whether the local cluster's workers are processes (else threads).
+    """
+
     def __init__(self, address: str | None, n_workers: int, processes: bool) -> None:
         from distributed import Client, LocalCluster
 
@@ -38,6 +71,21 @@ class DaskExecutor:
             self.client = Client(address)
 
     def map_unordered(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+        """Submit ``fn(*a)`` for each ``a`` of ``args`` and yield the results as they finish.
+
+        Parameters
+        ----------
+        fn : callable
+            The chunk function (picklable).
+        args : sequence of tuple
+            The positional arguments of each call.
+
+        Yields
+        ------
+        tuple of (int, object)
+            The index of the arguments in ``args`` and the result, in order of completion; each
+            future is released once its result is taken.
+        """
         from distributed import as_completed
 
         futures = {}
@@ -49,12 +97,31 @@ class DaskExecutor:
             fut.release()
 
     def close(self) -> None:
+        """Close the client, and the local cluster if this executor started one."""
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
 
 
 def progress_bar(total: float, desc: str, position: int, enabled: bool) -> Any:
+    """A tqdm progress bar counted in estimated work units (see :func:`grid_work`).
+
+    Parameters
+    ----------
+    total : float
+        Total estimated work of the bar.
+    desc : str
+        Label of the bar.
+    position : int
+        Line of the bar (0: the overall bar, which is left on screen when done).
+    enabled : bool
+        False disables the bar.
+
+    Returns
+    -------
+    tqdm.tqdm
+        The bar (update it with the work of each finished chunk).
+    """
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, position=position, leave=position == 0,
@@ -71,9 +138,35 @@ _ANALYSIS_WORK = 0.5e6
 
 
 def grid_work(spec: Mapping[str, Any]) -> float:
+    """Estimated work of one grid chunk: rows × grid points × (events + a fixed cost).
+
+    Parameters
+    ----------
+    spec : mapping
+        A grid chunk specification (:func:`bayeslag.study.specs.grid_chunk_specs`).
+
+    Returns
+    -------
+    float
+        The work, in the units of the progress bars.
+    """
     events = float(spec["boost"]) * load_source(spec["source"]).num_events
     return float(spec["num_simulated"]) * spec["grid_points"] * (events + _FIXED_EVENTS)
 
 
 def analysis_work(spec: Mapping[str, Any], config: StudyConfig) -> float:
+    """Estimated work of one analysis chunk: a fixed amount per realisation of its block.
+
+    Parameters
+    ----------
+    spec : mapping
+        An analysis chunk specification (:func:`bayeslag.study.specs.analysis_chunk_specs`).
+    config : StudyConfig
+        The study's configuration.
+
+    Returns
+    -------
+    float
+        The work, in the units of the progress bars (see :func:`grid_work`).
+    """
     return _ANALYSIS_WORK * block_rows(config, int(spec["block"]))

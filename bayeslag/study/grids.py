@@ -1,6 +1,9 @@
-"""Stage 1 of the study: simulate one grid chunk (:func:`chunk_events`) and compute each
-realization's exact L_S(μ) = −2 ln L_S and dL_S/dμ on the source's fixed sinh-spaced μ grid
-(:func:`source_mu_grid`, :func:`grid_chunk`)."""
+"""Stage 1 of the study: simulate grid chunks and compute their likelihood grids.
+
+Simulate one grid chunk (:func:`chunk_events`) and compute each realization's exact
+L_S(μ) = −2 ln L_S and dL_S/dμ on the source's fixed sinh-spaced μ grid
+(:func:`source_mu_grid`, :func:`grid_chunk`).
+"""
 
 from __future__ import annotations
 
@@ -25,8 +28,10 @@ __all__ = ["chunk_events", "grid_chunk", "source_mu_grid"]
 
 
 def source_mu_grid(source: str, order: int, num: int, concentration: float) -> np.ndarray:
-    """The study's μ grid of a source: ±4.05 × :func:`bayeslag.frequentist.mu_range`, sinh
-    spacing [s TeV^-I]."""
+    """The study's μ grid of a source [s TeV^-I].
+
+    ±4.05 × :func:`bayeslag.frequentist.mu_range`, sinh spacing.
+    """
     return np.asarray(sinh_grid(MU_SPAN * mu_range(load_source(source), order), num,
                                  concentration))
 
@@ -39,8 +44,10 @@ def _grid_fn(source: str, order: int) -> Callable:
 
 
 def chunk_events(spec: Mapping[str, Any]) -> EventData:
-    """The simulated events of one grid chunk, EventData (R, N): the realisations behind its
-    likelihood grids (e.g. to rerun a realisation with NUTS)."""
+    """The simulated events of one grid chunk, EventData (R, N).
+
+    The realisations behind its likelihood grids (e.g. to rerun a realisation with NUTS).
+    """
     from bayeslag.simulate import simulate
 
     cosmo = Cosmology.flat(spec["H0"], spec["Om0"])

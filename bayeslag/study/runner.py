@@ -1,6 +1,8 @@
-"""Running a study (:func:`run_study`): both stages into a study directory, each chunk written
-atomically by this process as it finishes, finished chunks skipped on a resumed run, and the
-timings of every run appended to ``timings.json``."""
+"""Running a study (:func:`run_study`): both stages into a study directory.
+
+Each chunk is written atomically by this process as it finishes, finished chunks are skipped on
+a resumed run, and the timings of every run are appended to ``timings.json``.
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
-"""Chunk specifications of a study: plain data (picklable, hashable into seeds). The grid chunks
-(one source × statistics × injection × block, with the seed :func:`chunk_seed`) and the analysis
-chunks (statistics × injection × block, with each group's κ_*, λ scan grid and prior half-width
-per card), their file keys and the rows of a block."""
+"""Chunk specifications of a study: plain data (picklable, hashable into seeds).
+
+The grid chunks (one source × statistics × injection × block, with the seed :func:`chunk_seed`)
+and the analysis chunks (statistics × injection × block, with each group's κ_*, λ scan grid and
+prior half-width per card), their file keys and the rows of a block.
+"""
 
 from __future__ import annotations
 
@@ -38,18 +40,27 @@ def chunk_seed(seed: int, source: str, statistics: str, injection: str, block: i
 
 
 def grid_key(statistics: str, injection: str, source: str, block: int) -> str:
+    """File key of a grid chunk: ``<statistics>-<injection>-<source>-b<block, 5 digits>``."""
     return f"{statistics}-{injection}-{source}-b{block:05d}"
 
 
 def analysis_key(statistics: str, injection: str, block: int) -> str:
+    """File key of an analysis chunk: ``<statistics>-<injection>-b<block, 5 digits>``."""
     return f"{statistics}-{injection}-b{block:05d}"
 
 
 def block_rows(config: StudyConfig, block: int) -> int:
+    """Number of realisations of a block (``chunk_size``, or fewer for the last block)."""
     return min(config.chunk_size, config.realizations - block * config.chunk_size)
 
 
 def grid_chunk_specs(config: StudyConfig) -> list[dict[str, Any]]:
+    """The grid chunk specifications: one per (statistics, injection), source and block.
+
+    Each holds its key, source, boost, injected card and λ [s TeV^-I], seed, the numbers of
+    simulated and kept realisations, the μ grid's points and concentration, the order, the
+    cosmology and the event-count mode.
+    """
     specs = []
     for stat, inj in config.datasets:
         for source in config.sources:
@@ -70,6 +81,18 @@ def grid_chunk_specs(config: StudyConfig) -> list[dict[str, Any]]:
 
 
 def kappas(config: StudyConfig) -> dict[str, dict[str, float]]:
+    """κ_*(z) of each source under each card of the study, at the cards' default parameters.
+
+    Parameters
+    ----------
+    config : StudyConfig
+        The study's configuration (cards, sources, cosmology).
+
+    Returns
+    -------
+    dict of str to dict of str to float
+        Card name → source name → κ_*.
+    """
     cosmo = config.cosmology
     return {m: {s: float(kappa_star(jnp.float64(load_source(s).redshift), load(m), None,
                                     cosmo))
@@ -77,6 +100,23 @@ def kappas(config: StudyConfig) -> dict[str, dict[str, float]]:
 
 
 def prior_half_width(config: StudyConfig, model: str, sources: Sequence[str]) -> float:
+    """Half-width of the uniform λ prior of one card and data group [s TeV^-I].
+
+    Parameters
+    ----------
+    config : StudyConfig
+        The study's configuration; its ``prior`` is the half-width unless ``"default"``.
+    model : str
+        Name of the dispersion card.
+    sources : sequence of str
+        Names of the group's sources.
+
+    Returns
+    -------
+    float
+        ``config.prior``, or the upper bound of
+        :func:`bayeslag.numpyro_models.default_lambda_prior` of the card and sources.
+    """
     if config.prior != "default":
         return float(config.prior)
     from bayeslag.numpyro_models import default_lambda_prior
@@ -128,6 +168,12 @@ def chunk_specs(config: StudyConfig) -> tuple[list[dict[str, Any]], list[dict[st
 
 
 def analysis_chunk_specs(config: StudyConfig) -> list[dict[str, Any]]:
+    """The analysis chunk specifications: one per (statistics, injection) and block.
+
+    Each holds its key, statistics, injection, block, the keys of the grid chunks it reads (per
+    source) and the setup shared by all chunks (cards, groups with their κ_*, λ scan grids and
+    prior half-widths, quadrature points, order).
+    """
     setup = _analysis_setup(config)
     return [{"key": analysis_key(stat, inj, b), "statistics": stat, "injection": inj,
              "block": b, "grid_keys": {s: grid_key(stat, inj, s, b) for s in config.sources},

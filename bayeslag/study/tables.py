@@ -1,7 +1,9 @@
-"""The tables of a finished study (no JAX compilation: cheap): :func:`aggregate` turns the
-analysis chunks into :class:`StudyTables` (Λ limits, ln B against the reference card and the
-likelihood-ratio significance, per row and per realization), and :func:`write_tables` writes
-them as CSV, JSON and npz."""
+"""The tables of a finished study (no JAX compilation: cheap).
+
+:func:`aggregate` turns the analysis chunks into :class:`StudyTables` (Λ limits, ln B against
+the reference card and the likelihood-ratio significance, per row and per realization), and
+:func:`write_tables` writes them as CSV, JSON and npz.
+"""
 
 from __future__ import annotations
 
@@ -171,8 +173,11 @@ def aggregate(out_dir: str | Path) -> StudyTables:
 
 
 def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") -> list[Path]:
-    """Write ``<stem>_summary.csv``, ``<stem>_summary.json`` (rows, configuration, κ; NaN as
-    null) and ``<stem>_per_realization.npz``; returns the paths."""
+    """Write the study tables as CSV, JSON and npz; returns the paths.
+
+    The files are ``<stem>_summary.csv``, ``<stem>_summary.json`` (rows, configuration, κ; NaN
+    as null) and ``<stem>_per_realization.npz``.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / f"{stem}_summary.csv"

@@ -79,7 +79,6 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     dict
         The summary.
     """
-
     require_x64()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,7 @@
-"""The ``bayeslag reproduce`` workflow: the paper's simulation study end to end, and its
-Bayesian counterpart.
+"""The ``bayeslag reproduce`` workflow: the paper's simulation study and its Bayesian counterpart.
 
-:func:`reproduce` runs the study grid of :mod:`bayeslag.study` (chunked, resumable, local or
-Dask) and writes, into one directory:
+:func:`reproduce` runs the study end to end: the study grid of :mod:`bayeslag.study`
+(chunked, resumable, local or Dask). It writes, into one directory:
 
 * ``fig1_kappa``: κ_*(z) of the cards (paper Fig. 1);
 * ``fig2_limits``: lower limits on Λ (subluminal, from the upper limit on λ) against redshift

@@ -1,57 +1,13 @@
-"""The NumPyro model of a lag-redshift card, one or several sources and their priors.
-
-:func:`build_model` returns a :class:`LagModel`, a callable NumPyro model ``model(data)``. Its
-only argument is a :class:`ModelData` pytree — the padded event arrays of each source and the
-κ_* basis of each source (κ_*(z; θ) = offset + basis @ θ, :func:`bayeslag.physics.kappa_basis`)
-— so a new data set of the same shapes reuses the compiled sampler
-(``MCMC(..., jit_model_args=True)``, see :func:`bayeslag.inference.sample`).
-
-The likelihood is :mod:`bayeslag.likelihood` (paper eq. realistic_pdf), not a second
-implementation: the model adds priors and one ``numpyro.factor("log_likelihood", ...)`` equal to
-Σ_S −L_S/2 over the sources. A source without nuisance parameters uses
-:func:`bayeslag.likelihood.profile_function` (its λ-independent per-event factors are computed
-once per evaluation instead of inside the λ-dependent expression, same value as
-:func:`~bayeslag.likelihood.neg2_log_likelihood`); a source with nuisance parameters uses
-:func:`~bayeslag.likelihood.neg2_log_likelihood_mu` on its card's
-:class:`~bayeslag.sources.SourceModel` with the sampled fields put in by ``_replace``. The
-per-event values for ArviZ's ``log_likelihood`` group come from
-:func:`~bayeslag.likelihood.per_event_log_density` at each posterior draw
-(:meth:`LagModel.pointwise_log_likelihood`), outside the sampler, so that NUTS never carries
-(draws × events) arrays.
-
-Sites
------
-``lam``
-    λ [s TeV^-I], for a prior on λ (``uniform``, ``normal``, ...).
-``log10_Lambda_GeV`` (and deterministic ``lam_abs``, ``sign_log_odds``)
-    For the ``loguniform_scale`` prior: log10 of the scale Λ [GeV], uniform, and the sign of λ
-    marginalised exactly. NUTS cannot move between two components separated by the gap
-    |λ| < λ(Λ_max) around 0 (nor sample a discrete sign), so the model sums the likelihood over
-    the two signs with their prior probabilities 1/2::
-
-        p(D | Λ) = ½ L(+|λ(Λ)|) + ½ L(−|λ(Λ)|)      (log-sum-exp, both signs in one vmapped pass)
-
-    and records ``sign_log_odds`` = log L(+|λ|) − log L(−|λ|). After sampling,
-    :func:`bayeslag.inference.sample` draws the sign of each draw from its exact conditional
-    posterior p(+ | Λ, D) = sigmoid(sign_log_odds), which gives exact joint draws of (Λ, sign)
-    and so of λ (``lam`` in the posterior). The sampled coordinate log Λ has a smooth, bounded
-    posterior even when the data cannot tell the signs apart. Cost: two likelihood values per
-    gradient (one pass over the events).
-card parameters (``eta1``, ``eta2``, ``eta3``, ``D_s``, ``C_v``, ...)
-    When given a prior; then deterministic ``kappa_star`` (one per source) is recorded. They are
-    shared by all sources, as λ is.
-``SOURCE.FIELD`` (e.g. ``grb090510_lat.spectrum.index``)
-    Per-source nuisance parameters, see :func:`nuisance_fields`.
-"""
+"""The NumPyro model of a card, its sources and their priors (:class:`LagModel`)."""
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -61,11 +17,18 @@ from bayeslag._internal.config import require_x64
 from bayeslag.cards import DispersionCard, load
 from bayeslag.likelihood import (
     EventData,
-    mu_range,
     neg2_log_likelihood_mu,
     per_event_log_density,
     profile_function,
 )
+from bayeslag.numpyro_models.data import ModelData
+from bayeslag.numpyro_models.fields import (
+    apply_field,
+    check_support,
+    default_lambda_prior,
+    nuisance_fields,
+)
+from bayeslag.numpyro_models.grid_functions import lambda_grid_function
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     Cosmology,
@@ -74,146 +37,17 @@ from bayeslag.physics import (
 )
 from bayeslag.priors import Prior, PriorConfig, PriorError
 from bayeslag.sources import (
-    AsymmetricGaussianPulses,
-    GaussianPulses,
-    PowerLawCutoff,
-    PowerLawDecay,
     SourceCard,
     SourceModel,
     load_source,
 )
 
-__all__ = [
-    "LagModel",
-    "ModelData",
-    "build_model",
-    "default_lambda_prior",
-    "model_data",
-    "nuisance_fields",
-]
+__all__ = ["LagModel", "build_model", "model_data"]
 
 _LN10 = math.log(10.0)
 _TEV_PER_GEV = 1e-3
 # Elements (draws × events) per vmapped chunk of the pointwise log-likelihood.
 _POINTWISE_CHUNK_ELEMENTS = 1 << 22
-
-
-class ModelData(NamedTuple):
-    """The arguments of a :class:`LagModel` (a pytree; shapes fixed per compiled sampler).
-
-    Attributes
-    ----------
-    events : tuple of EventData
-        One per source, in the model's source order (padded, masked).
-    kappa_offset : array (S,)
-        κ_* offset of each source: κ_*(z_S; θ) = offset_S + basis_S @ θ.
-    kappa_basis : array (S, P)
-        κ_* basis of each source for the card's P parameters.
-    """
-
-    events: tuple[EventData, ...]
-    kappa_offset: Any
-    kappa_basis: Any
-
-
-@dataclass(frozen=True)
-class _Field:
-    """A nuisance field of a source card: its length (None: scalar) and its constraint."""
-
-    size: int | None
-    constraint: str  # "real", "positive" or "unit"
-    note: str
-
-
-def nuisance_fields(source: SourceCard | str | Path) -> dict[str, _Field]:
-    """The fields of a source card that can carry a prior, with length and constraint.
-
-    ``template.amplitudes`` are the peak heights of pulses 2..K relative to the first, whose
-    height stays at its card value: the likelihood only depends on ratios (the template is
-    normalised by N_s), so a common scale is not identifiable.
-    """
-    card = load_source(source)
-    out: dict[str, _Field] = {}
-    t = card.template
-    if isinstance(t, GaussianPulses | AsymmetricGaussianPulses):
-        k = len(t.amplitudes)
-        if isinstance(t, GaussianPulses):
-            out["template.means"] = _Field(k, "real", "pulse centres [s]")
-            out["template.sigmas"] = _Field(k, "positive", "pulse widths [s]")
-        else:
-            out["template.peaks"] = _Field(k, "real", "pulse peaks [s]")
-            out["template.sigma_rise"] = _Field(k, "positive", "rise widths [s]")
-            out["template.sigma_decay"] = _Field(k, "positive", "decay widths [s]")
-        if k > 1:
-            out["template.amplitudes"] = _Field(k - 1, "positive",
-                                                "peak heights of pulses 2..K / the first's")
-    elif isinstance(t, PowerLawDecay):
-        out["template.index"] = _Field(None, "real", "decay index α of C(t) = t^-α")
-        out["template.t_start"] = _Field(None, "positive", "start of the emission [s]")
-    out["spectrum.index"] = _Field(None, "real", "photon index of the signal spectrum")
-    if isinstance(card.spectrum, PowerLawCutoff):
-        out["spectrum.e_cut"] = _Field(None, "positive", "cutoff energy [TeV]")
-    for name, _, spec in card.backgrounds:
-        out[f"backgrounds.{name}.fraction"] = _Field(None, "unit", "fraction of the events")
-        out[f"backgrounds.{name}.index"] = _Field(None, "real", "photon index")
-        if isinstance(spec, PowerLawCutoff):
-            out[f"backgrounds.{name}.e_cut"] = _Field(None, "positive", "cutoff energy [TeV]")
-    return out
-
-
-def _check_support(prior: Prior, constraint: str, what: str) -> None:
-    lo, hi = prior.support()
-    if constraint == "positive":
-        ok = lo > 0 if prior.is_fixed else lo >= 0
-        need = "positive values: use lognormal, halfnormal, loguniform, beta, or uniform / " \
-               "truncated_normal with low >= 0"
-    elif constraint == "unit":
-        ok = (lo > 0 and hi < 1) if prior.is_fixed else (lo >= 0 and hi <= 1)
-        need = "values in [0, 1]: use beta, or uniform / truncated_normal inside [0, 1]"
-    else:
-        return
-    if not ok:
-        raise PriorError(prior.origin, prior.key or what,
-                         f"{prior.describe()} allows values outside the domain of {what}; it "
-                         f"needs {need}")
-
-
-def _apply_field(model: SourceModel, card: SourceCard, name: str, value: Any) -> SourceModel:
-    """The SourceModel with one card field replaced by ``value`` (a traced array)."""
-    value = jnp.asarray(value, dtype=jnp.float64)
-    if name.startswith("template."):
-        attr = name.split(".", 1)[1]
-        template = model.template
-        if attr == "amplitudes":
-            value = jnp.concatenate([jnp.asarray(template.amplitudes)[:1], value])
-        return model._replace(template=template._replace(**{attr: value}))
-    if name.startswith("spectrum."):
-        attr = name.split(".", 1)[1]
-        return model._replace(spectrum=model.spectrum._replace(**{attr: value}))
-    _, bg, attr = name.split(".", 2)
-    k = card.background_names.index(bg)
-    if attr == "fraction":
-        fractions = jnp.asarray(model.background_fractions).at[k].set(value)
-        return model._replace(background_fractions=fractions)
-    spectra = list(model.background_spectra)
-    spectra[k] = spectra[k]._replace(**{attr: value})
-    return model._replace(background_spectra=tuple(spectra))
-
-
-def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
-                         cosmo: Cosmology = DEFAULT_COSMOLOGY, span: float = 4.0) -> Prior:
-    """Uniform λ prior on ±span × the lag that moves the highest-energy photons of the most
-    constraining source by one window length (the frequentist scan range; from the cards
-    only, not from the data)."""
-    offset, basis = kappa_basis(jnp.asarray([s.redshift for s in sources]), card, cosmo)
-    kappa = np.asarray(offset + basis @ jnp.asarray(card.defaults, dtype=jnp.float64))
-    widths = [span * mu_range(s, card.order) / abs(float(k))
-              for s, k in zip(sources, kappa, strict=True) if float(k) != 0.0]
-    if not widths:
-        raise ValueError(f"κ_* = 0 for every source under {card.name}: give a λ prior")
-    w = float(f"{min(widths):.3g}")
-    return Prior("uniform", {"low": -w, "high": w}, origin="default",
-                 key="lambda")
 
 
 @dataclass(frozen=True)
@@ -240,8 +74,10 @@ def _is_traced(tree: Any) -> bool:
 
 
 class LagModel:
-    """A NumPyro model: priors on λ (or Λ), card parameters and nuisances, and the likelihood
-    of :mod:`bayeslag.likelihood` summed over the sources (paper eq. realistic_pdf, sec. III.B).
+    """A NumPyro model of the lags of one card and one or several sources.
+
+    Priors on λ (or Λ), card parameters and nuisances, and the likelihood of
+    :mod:`bayeslag.likelihood` summed over the sources (paper eq. realistic_pdf, sec. III.B).
 
     Call it as ``model(data)`` with a :class:`ModelData` (from :meth:`data`). Build it with
     :func:`build_model`. Static structure (the card's order and terms, which sites exist, the
@@ -322,7 +158,7 @@ class LagModel:
                                      f"fields are: {', '.join(allowed)}")
                 spec = allowed[fname]
                 prior.check_size(spec.size)
-                _check_support(prior, spec.constraint, f"{sname}.{fname}")
+                check_support(prior, spec.constraint, f"{sname}.{fname}")
                 if prior.is_fixed:
                     value = np.broadcast_to(np.asarray(prior.params["value"], np.float64),
                                             () if spec.size is None else (spec.size,))
@@ -347,10 +183,12 @@ class LagModel:
 
     @property
     def source_names(self) -> tuple[str, ...]:
+        """Names of the model's sources, in the model's source order."""
         return tuple(s.name for s in self.sources)
 
     @property
     def lambda_prior(self) -> Prior:
+        """The λ prior (as given, or the default of :func:`default_lambda_prior`)."""
         assert self.priors.lam is not None
         return self.priors.lam
 
@@ -361,18 +199,22 @@ class LagModel:
 
     @property
     def lambda_fixed(self) -> bool:
+        """True when λ is fixed (a ``fixed:`` prior) and not sampled."""
         return self.lambda_prior.is_fixed
 
     @property
     def parameter_sites(self) -> tuple[str, ...]:
+        """Names of the sampled card-parameter sites, in site order."""
         return tuple(s.name for s in self.sites if s.role == "parameter")
 
     @property
     def nuisance_sites(self) -> tuple[str, ...]:
+        """Names of the sampled nuisance sites (``source.field``), in site order."""
         return tuple(s.name for s in self.sites if s.role == "nuisance")
 
     @property
     def has_nuisance(self) -> bool:
+        """True when at least one nuisance parameter is sampled."""
         return bool(self.nuisance_sites)
 
     @property
@@ -444,7 +286,7 @@ class LagModel:
     def _with_fixed(self, i: int) -> SourceModel:
         model = self.sources[i].model()
         for fname, value in self._nuisance_fixed[i].items():
-            model = _apply_field(model, self.sources[i], fname, value)
+            model = apply_field(model, self.sources[i], fname, value)
         return model
 
     def lam_abs_from_log10_scale(self, log10_scale: jax.Array) -> jax.Array:
@@ -454,8 +296,11 @@ class LagModel:
         return jnp.exp(log_lam)
 
     def lam_value(self, values: Mapping[str, Any]) -> jax.Array:
-        """λ from site values: ``lam`` if present (sampled, or signed after sampling), else
-        |λ| from ``log10_Lambda_GeV`` (sign-marginalised model), else the fixed value."""
+        """λ [s TeV^-I] from site values.
+
+        ``lam`` if present (sampled, or signed after sampling), else |λ| from
+        ``log10_Lambda_GeV`` (sign-marginalised model), else the fixed value.
+        """
         if "lam" in values:
             return jnp.asarray(values["lam"], dtype=jnp.float64)
         if self.sign_marginalised:
@@ -478,7 +323,7 @@ class LagModel:
         out = []
         for i, model in enumerate(self._card_models):
             for site in self._sampled_nuisance[i]:
-                model = _apply_field(model, self.sources[i], site.field, values[site.name])
+                model = apply_field(model, self.sources[i], site.field, values[site.name])
             out.append(model)
         return tuple(out)
 
@@ -505,6 +350,20 @@ class LagModel:
     # the NumPyro model
 
     def __call__(self, data: ModelData) -> None:
+        """The NumPyro model body for one data set.
+
+        Samples every site from its prior, records ``kappa_star`` (when card parameters are
+        sampled) and, for the sign-marginalised model, ``lam_abs`` and ``sign_log_odds`` as
+        deterministic sites, and adds the likelihood as the factor ``log_likelihood`` (the two
+        signs of λ averaged in the sign-marginalised model), plus a ``fraction_constraint``
+        factor (−inf where the signal fraction is not positive) where sampled background
+        fractions of several components need it.
+
+        Parameters
+        ----------
+        data : ModelData
+            The events and κ_* of the sources (:meth:`data`).
+        """
         import numpyro
 
         if _is_traced(data):
@@ -531,8 +390,10 @@ class LagModel:
     # after sampling
 
     def lambda_log_likelihood(self, lam: Any, data: ModelData) -> np.ndarray:
-        """Σ_S log L_S(λ κ_S) on an array of λ values, the other parameters at their fixed
-        values (for grids and exact one-dimensional checks; jitted once per shape).
+        """Σ_S log L_S(λ κ_S) on an array of λ values [s TeV^-I].
+
+        The other parameters are at their fixed values (for grids and exact one-dimensional
+        checks; jitted once per shape).
 
         ``data`` may hold a batch of data sets (a leading axis on every leaf, e.g. stacked
         ``model.data(...)`` results, all with the same κ_*); the result then has shape
@@ -585,7 +446,7 @@ class LagModel:
 
     def pointwise_log_likelihood(self, samples: Mapping[str, Any], data: ModelData,
                                  per: str = "event") -> list[np.ndarray]:
-        """log p(t_i, E_i | draw) per source, for each posterior draw.
+        """Pointwise log-likelihood log p(t_i, E_i | draw) per source, for each posterior draw.
 
         Parameters
         ----------
@@ -614,60 +475,6 @@ class LagModel:
         if per == "source":
             return [np.asarray(r) for r in result]
         return [np.asarray(r)[:, m] for r, m in zip(result, masks, strict=True)]
-
-
-# ----------------------------------------------------------------------------------------------
-# λ-only likelihood functions shared by every card (κ_* an argument)
-
-# One compiled function per source set, order, cosmology and fixed nuisance values (and shapes).
-_LAMBDA_FUNCTIONS: dict[Any, Callable] = {}
-
-
-def lambda_grid_function(model: LagModel) -> Callable:
-    """Jitted (λ array, κ_* per source, data) ↦ Σ_S log L_S(λ κ_S) of a λ-only model, the same
-    sum as :meth:`LagModel.lambda_log_likelihood` but with κ_* an argument: one compilation
-    per source set, order and fixed nuisance values (and shapes), shared by every card."""
-    key = (model.sources, model.order, model.cosmo,
-           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
-    fn = _LAMBDA_FUNCTIONS.get(key)
-    if fn is None:
-        models = model.source_models({})
-
-        def grid(lam, kappas, data):
-            return jax.lax.map(lambda x: model.log_likelihood(x, kappas, models, data), lam,
-                               batch_size=min(16, lam.shape[0]))
-
-        fn = jax.jit(grid)
-        _LAMBDA_FUNCTIONS[key] = fn
-    return fn
-
-
-def lambda_fgh_function(model: LagModel) -> Callable:
-    """Jitted (x, κ_*, data) ↦ (ℓ, ℓ', ℓ'') of the log-likelihood of a λ-only model in its
-    sampled coordinate (λ, or log10 Λ with the two signs summed), shared by the cards as in
-    :func:`lambda_grid_function`."""
-    key = ("fgh", model.sources, model.order, model.cosmo, model.sign_marginalised,
-           json.dumps(model.describe()["fixed_nuisance"], sort_keys=True))
-    fn = _LAMBDA_FUNCTIONS.get(key)
-    if fn is None:
-        models = model.source_models({})
-        sign = model.sign_marginalised
-
-        def ll(x, kappas, data):
-            if sign:
-                lam_abs = model.lam_abs_from_log10_scale(x)
-                a = model.log_likelihood(lam_abs, kappas, models, data)
-                b = model.log_likelihood(-lam_abs, kappas, models, data)
-                return jnp.logaddexp(a, b) - math.log(2.0)
-            return model.log_likelihood(x, kappas, models, data)
-
-        def fgh(x, kappas, data):
-            f = lambda y: ll(y, kappas, data)  # noqa: E731
-            return f(x), jax.grad(f)(x), jax.grad(jax.grad(f))(x)
-
-        fn = jax.jit(fgh)
-        _LAMBDA_FUNCTIONS[key] = fn
-    return fn
 
 
 def build_model(dispersion_card: DispersionCard | str | Path,
