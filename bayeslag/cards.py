@@ -336,7 +336,4 @@ def load(name: str | Path) -> DispersionCard:
     """
     if isinstance(name, DispersionCard):
         return name
-    text = str(name)
-    if isinstance(name, Path) or registry.looks_like_path(text):
-        return _load_cached(str(Path(text).resolve()))
-    return _load_cached(str(registry.lookup("dispersion", text)))
+    return _load_cached(registry.resolve("dispersion", name))

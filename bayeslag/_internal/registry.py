@@ -11,7 +11,14 @@ from pathlib import Path
 
 from bayeslag._internal.toml import CardError, read_toml
 
-__all__ = ["builtin_dirs", "canonical_names", "looks_like_path", "lookup", "registry"]
+__all__ = [
+    "builtin_dirs",
+    "canonical_names",
+    "looks_like_path",
+    "lookup",
+    "registry",
+    "resolve",
+]
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
@@ -76,3 +83,17 @@ def lookup(kind: str, name: str) -> Path:
     raise KeyError(f"unknown {'model' if kind == 'dispersion' else 'source'} '{name}'; "
                    f"available: {', '.join(canonical_names(kind))} "
                    "(or give the path of a .toml card)")
+
+
+def resolve(kind: str, name_or_path: str | Path) -> str:
+    """The absolute path of a card given by built-in name (:func:`lookup`) or by file path.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name; the message lists the available names.
+    """
+    text = str(name_or_path)
+    if isinstance(name_or_path, Path) or looks_like_path(text):
+        return str(Path(text).resolve())
+    return str(lookup(kind, text))

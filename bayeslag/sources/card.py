@@ -276,10 +276,7 @@ def load(name_or_path: str | Path | SourceCard) -> SourceCard:
     """
     if isinstance(name_or_path, SourceCard):
         return name_or_path
-    text = str(name_or_path)
-    if isinstance(name_or_path, Path) or registry.looks_like_path(text):
-        return _load_cached(str(Path(text).resolve()))
-    return _load_cached(str(registry.lookup("sources", text)))
+    return _load_cached(registry.resolve("sources", name_or_path))
 
 
 def source_model(card: SourceCard | str | Path) -> SourceModel:
