@@ -158,8 +158,8 @@ def _compiled(model: LagModel, config: SamplerConfig, data: ModelData) -> _Compi
 
 
 def default_target_accept(model: LagModel) -> float:
-    """0.95 for the sign-marginalised loguniform-scale prior, else numpyro's 0.8."""
-    return 0.95 if model.sign_marginalised else 0.8
+    """0.99 for the sign-marginalised loguniform-scale prior, else numpyro's 0.8."""
+    return 0.99 if model.sign_marginalised else 0.8
 
 
 def default_chain_method(num_chains: int) -> str:
@@ -190,11 +190,13 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
     progress : bool
         Show a progress bar (stderr).
     target_accept_prob : float, optional
-        Target acceptance of the step-size adaptation. Default 0.8, and 0.95 for the
+        Target acceptance of the step-size adaptation. Default 0.8, and 0.99 for the
         sign-marginalised ``loguniform_scale`` prior: its posterior in log10 Λ is flat where
-        the prior dominates and falls steeply where the data exclude large |λ|, and at 0.8 the
-        adapted step size gave divergences there (38 of 4000 transitions for GRB 090510,
-        none at 0.95; tests/test_inference.py).
+        the prior dominates and falls steeply where the data exclude large |λ|, and the
+        adapted step size gives divergences there: for GRB 090510 (60 events, Λ in
+        [1e16, 1e21] GeV, 2 × (500 + 1500)), 38 of 4000 transitions at 0.8; at 0.95 none for
+        19 of 20 seeds but 2 of 3000 for seed 8; at 0.99 none for seeds 8–19, with 1.5× the
+        leapfrog steps (tests/inference/test_inference.py).
     max_tree_depth, dense_mass
         NUTS settings (dense mass matrix only matters with more than one sampled dimension).
     forward_mode : bool, optional
