@@ -24,7 +24,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parents[1] / "bayeslag"
+from conftest import PACKAGE_DIR
 
 # Tiers from the bottom up; a module may import only modules of its own tier or below (and
 # never in a circle). Each entry is a module or package prefix under ``bayeslag``.

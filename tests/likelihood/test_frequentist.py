@@ -8,17 +8,15 @@ use) on fine uniform grids with linear interpolation of the crossings, closed fo
 with H0 converted by astropy.units.
 
 Data: one simulation of GRB 090510 (Fermi-LAT; JP, λ = 34.6 s/TeV = Λ_P for H0 = 73, boosted ×10
-to 600 events; seed ``SEED``), 100 realisations, the configuration of the χ² test in
-tests/test_likelihood.py so that the compiled simulator is shared. Every lag_limits call here
-uses 600-slot EventData (smaller sets are masked), so the scan is compiled once per card
-structure. Statistical checks state their false-failure rates.
+to 600 events; seed ``SEED``), 100 realisations, the batch of the χ² test in
+tests/likelihood/test_likelihood.py (simulated once: conftest.simulated_batch). Every lag_limits
+call here uses 600-slot EventData (smaller sets are masked), so the scan is compiled once per
+card structure. Statistical checks state their false-failure rates.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-from pathlib import Path
 
 import astropy.units as u
 import jax
@@ -36,20 +34,20 @@ from bayeslag.physics import kappa_star, scale_from_lambda
 from bayeslag.simulate import simulate
 from bayeslag.sources import load_source
 
+from conftest import GRB, MODELS_DIR, simulated_batch
+
 SEED = 20260101  # realisations used: 0–4 (recovery), 1, 2 and 13 (scans)
 LAM_PLANCK = 34.6  # s/TeV, Λ = E_P in JP with H0 = 73 (PHYSICS.md; the paper's 36 is H0 = 70)
 E_PLANCK_GEV = 1.22089e19  # PHYSICS.md
 DELTA = 3.84
-GRB = "grb090510_lat"
-CARD_TEXT = (Path(__file__).resolve().parents[1] / "models" / "sources"
-             / f"{GRB}.toml").read_text()
+CARD_TEXT = (MODELS_DIR / "sources" / f"{GRB}.toml").read_text()
 H0_PER_S = (73.0 * u.km / u.s / u.Mpc).to_value(1 / u.s)
 
 
-@functools.cache
 def batch():
-    """100 realisations of 600 events of GRB 090510 with JP and λ = 34.6 s/TeV."""
-    return simulate(SEED, GRB, "JP", LAM_PLANCK, boost=10, num_realizations=100)
+    """100 realisations of 600 events of GRB 090510 with JP and λ = 34.6 s/TeV (the batch of
+    tests/likelihood/test_likelihood.py's χ² test, simulated once: conftest.simulated_batch)."""
+    return simulated_batch(GRB, SEED, LAM_PLANCK, boost=10, num_realizations=100)
 
 
 def realisation(i, keep=None):

@@ -29,12 +29,13 @@ import bayeslag
 from bayeslag import cards, physics
 from bayeslag.physics import Cosmology
 
+from conftest import PAPER_CARDS
+
 # ----------------------------------------------------------------------------------------------
 # shared grids, jitted functions and the scipy reference
 
 #: The four sources of the paper (0.034, 0.116, 0.4245, 0.903) plus z = 2 and z = 5.
 Z_GRID = np.array([0.034, 0.116, 0.4245, 0.903, 2.0, 5.0])
-PAPER_SIX = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
 OM_DEFAULT = 0.315
 
 #: κ_* tolerance against scipy. physics.py documents 1e-12 relative against scipy (the issue's
@@ -359,7 +360,7 @@ def test_dsr2_negative_below_095():
     k = _kappa_fine("DSR2")
     assert np.all(k[Z_FINE < root - 1e-6] < 0)
     assert np.all(k[Z_FINE > root + 1e-6] > 0)
-    for name in PAPER_SIX[:-1]:
+    for name in PAPER_CARDS[:-1]:
         assert np.all(_kappa_fine(name) > 0), name
 
 
@@ -394,7 +395,7 @@ def test_jp_is_largest_up_to_z2():
     """Paper sec. V: 'the time lag for JP is larger than the lags for the other models (fig.
     Kappa)': κ_JP > κ of each of the other five paper models on (0, 2]."""
     jp = _kappa_fine("JP")
-    for name in PAPER_SIX[1:]:
+    for name in PAPER_CARDS[1:]:
         assert np.all(jp > _kappa_fine(name)), name
 
 

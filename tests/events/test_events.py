@@ -13,7 +13,6 @@ from __future__ import annotations
 import ast
 import gzip
 import json
-import os
 import tempfile
 import warnings
 from pathlib import Path
@@ -46,9 +45,8 @@ from bayeslag.events import (
     write_events,
 )
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DATA_DIR = Path(os.environ.get("BAYESLAG_DATA_DIR", REPO_ROOT.parent / "shared" / "data"))
-HESS_DIR = DATA_DIR / "hess-dl3-dr1-pks2155" / "data"
+from conftest import PACKAGE_DIR
+
 HESS_OBS_IDS = range(33787, 33802)
 
 # Fermi MET reference, as written in FT1 headers (MJDREFI, MJDREFF) and H.E.S.S. DL3 DR1 files.
@@ -104,7 +102,7 @@ def test_events_module_imports_only_numpy_and_astropy():
     itself pulls in JAX through the package __init__, so sys.modules cannot tell); of bayeslag
     they may import only their siblings and ``bayeslag._internal``."""
     roots = set()
-    for path in sorted((REPO_ROOT / "bayeslag" / "events").glob("*.py")):
+    for path in sorted((PACKAGE_DIR / "events").glob("*.py")):
         for node in ast.parse(path.read_text()).body:
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -693,8 +691,8 @@ def test_light_curve_counts():
 
 
 @pytest.fixture(scope="module")
-def hess_paths() -> list[Path]:
-    paths = [HESS_DIR / f"hess_dl3_dr1_obs_id_{obs:06d}.fits.gz" for obs in HESS_OBS_IDS]
+def hess_paths(hess_dir) -> list[Path]:
+    paths = [hess_dir / f"hess_dl3_dr1_obs_id_{obs:06d}.fits.gz" for obs in HESS_OBS_IDS]
     missing = [p for p in paths if not p.is_file()]
     if missing:
         pytest.skip(f"H.E.S.S. DL3 DR1 run file {missing[0].name} not found at {missing[0]}; "

@@ -34,7 +34,6 @@ from bayeslag import likelihood as lk
 from bayeslag.cards import load
 from bayeslag.events import EventList, EventMeta
 from bayeslag.physics import kappa_star
-from bayeslag.simulate import simulate
 from bayeslag.sources import (
     AsymmetricGaussianPulses,
     GaussianPulses,
@@ -45,7 +44,8 @@ from bayeslag.sources import (
     load_source,
 )
 
-CARDS = ["grb090510_lat", "grb190114c_magic", "mkn501_magic2005", "pks2155_hess2006"]
+from conftest import CARDS, simulated_batch
+
 CHI2_P_MIN = 1e-3  # false-failure rate 0.1 % per χ² check for a correct simulator/likelihood
 JP = load("JP")
 SLOW = pytest.mark.slow
@@ -604,7 +604,7 @@ def chi2_pvalue(counts, expected, min_expected=5.0):
 #: (source, λ [s/TeV] with JP, boost, realisations, seed, t bins, E bins). GRB 090510 at
 #: λ = 34.6 s/TeV (Λ = E_P with H0 = 73) shifts 31 GeV photons by 1.07 s, more than the 0.95 s
 #: window; Mkn 501 at λ = 3460 s/TeV (μ = 119 s/TeV) shifts 12 TeV photons by 1424 s. The
-#: GRB 090510 configuration is the one of tests/test_frequentist.py (shared compiled kernel).
+#: GRB 090510 configuration is the one of tests/likelihood/test_frequentist.py (shared kernel).
 GOF_CASES = {
     "grb090510_lat": ("grb090510_lat", 34.6, 10, 100, 20260101, 19, 10),
     "mkn501_magic2005": ("mkn501_magic2005", 3460.0, 1, 100, 20260102, 25, 10),
@@ -620,7 +620,7 @@ def test_simulator_matches_density_chi2(case):
     card = load_source(name)
     kappa = float(kappa_star(card.redshift, JP))
     mu = lam * kappa
-    batch = simulate(seed, name, "JP", lam, boost=boost, num_realizations=num_real)
+    batch = simulated_batch(name, seed, lam, boost=boost, num_realizations=num_real)
     t, e = batch.time[batch.mask], batch.energy[batch.mask]
     t_edges = np.linspace(card.t_min, card.t_max, n_t + 1)
     v_edges = np.linspace(math.log(card.e_min), math.log(card.e_max), n_e + 1)

@@ -7,9 +7,10 @@ References
   body): a Gaussian likelihood with a Gaussian prior (conjugate), the same likelihood under a
   uniform prior whose edge truncates it (the posterior piles against the bound; Z from Φ), a
   bimodal likelihood (two separated Gaussians) and a correlated 2-D Gaussian.
-* The λ-only GRB 090510 model (60 events, as in test_inference.py): quadrature against the
-  independent trapezoid grid of :func:`bayeslag.inference.grid_posterior` (its ``log_evidence``),
-  and bridge / nested against quadrature.
+* The λ-only GRB 090510 model (60 events, the data of tests/inference/test_inference.py):
+  quadrature against the independent trapezoid grid of
+  :func:`bayeslag.inference.grid_posterior` (its ``log_evidence``), and bridge / nested against
+  quadrature.
 
 Tolerances and false-failure rates
 ----------------------------------
@@ -38,7 +39,6 @@ import pytest
 from scipy import special, stats
 
 import bayeslag  # noqa: F401  (float64)
-from bayeslag import likelihood as lk
 from bayeslag.evidence import (
     EvidenceResult,
     bayes_factor,
@@ -51,10 +51,9 @@ from bayeslag.evidence import (
 from bayeslag.inference import grid_posterior, sample
 from bayeslag.numpyro_models import build_model
 from bayeslag.priors import Prior, PriorConfig, parse_lambda_prior
-from bayeslag.simulate import simulate
 
-GRB = "grb090510_lat"
-NSIG = 4.0
+from conftest import GRB, NSIG
+
 MAX_NAT = 0.1
 
 
@@ -249,10 +248,9 @@ def test_two_dimensional_correlated_gaussian():
 
 
 @pytest.fixture(scope="module")
-def grb():
-    b = simulate(31, GRB, "JP", 6.0)
-    return lk.EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]),
-                        jnp.asarray(b.mask[0]))
+def grb(grb_lag6):
+    """GRB 090510 (60 events), JP λ = 6 s/TeV injected, seed 31 (conftest.grb_lag6)."""
+    return grb_lag6
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from typing import Any
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("cli_json", HERE / "golden" / "cli_json.py")
 cli_json = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(cli_json)

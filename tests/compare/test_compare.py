@@ -1,12 +1,12 @@
-"""``bayeslag compare``: evidences per estimator, ln B, prior sensitivity, the report and the
-``--json`` object.
+"""Model comparison (bayeslag.compare): evidences per estimator, ln B, prior sensitivity, the
+report and the ``--json`` object (the ``bayeslag compare`` command: tests/cli/test_cli_compare.py).
 
 Data: GRB 090510 (60 events, seed 41) simulated with JP and a strong lag (λ = 60 s/TeV, about
-4 posterior σ from 0), so that the cards' evidences differ and the no-lag model is disfavoured;
-and Mkn 501 (seed 42, no lag) for a two-source combination. The estimator-agreement tolerances
-are those of tests/test_evidence.py (|Δ ln Z| ≤ 0.1 nat and within 4 stated errors); the
-checks here are of the wiring: the same numbers in the JSON, the CSV and the report, ln B
-antisymmetric and additive, the reference first, and bad input named.
+4 posterior σ from 0), so that the cards' evidences differ and the no-lag model is disfavoured.
+The estimator-agreement tolerances are those of tests/evidence/test_evidence.py (|Δ ln Z| ≤ 0.1
+nat and within 4 stated errors); the checks here are of the wiring: the same numbers in the
+JSON, the CSV and the report, ln B antisymmetric and additive, the reference first, and bad
+input named.
 """
 
 from __future__ import annotations
@@ -15,31 +15,20 @@ import csv
 import json
 import math
 
-import jax.numpy as jnp
 import pytest
 
-import bayeslag.likelihood as lk
-from bayeslag.cli import main
 from bayeslag.compare import compare_models, result_json
-from bayeslag.events import write_events
 from bayeslag.report import write_comparison_report
-from bayeslag.simulate import simulate
 from bayeslag.sources import load_source
 
-GRB = "grb090510_lat"
-MKN = "mkn501_magic2005"
+from conftest import GRB, simulated_events
+
 FAST = dict(num_warmup=300, num_samples=500, num_chains=2)
 
 
-def _events(source, seed, lam):
-    b = simulate(seed, source, "JP", lam)
-    return lk.EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]),
-                        jnp.asarray(b.mask[0]))
-
-
 @pytest.fixture(scope="module")
-def grb_result():
-    pairs = [(_events(GRB, 41, 60.0), load_source(GRB))]
+def grb_result(grb_lag60):
+    pairs = [(grb_lag60, load_source(GRB))]
     return compare_models(pairs, ["JP", "DSR1", "nolag"], methods=["quadrature", "bridge"],
                           lambda_prior="uniform:-400:400", seed=3, **FAST)
 
@@ -121,49 +110,8 @@ def test_report_files_agree_with_the_result(grb_result, tmp_path):
     assert "<table>" in paths["html"].read_text()
 
 
-def test_cmd_compare_json(tmp_path, capsys):
-    """The command on one event file (quadrature only): exactly one JSON object on stdout and
-    the same numbers in DIR."""
-    grb = simulate(41, GRB, "JP", 60.0).event_list(0)
-    pg = write_events(grb, tmp_path / "grb.csv")
-    assert main(["compare", "--events", str(pg), "--source", GRB, "--models",
-                 "JP,SpaM,nolag", "--evidence", "quadrature", "--out", str(tmp_path / "out"),
-                 "--json"]) == 0
-    out = capsys.readouterr().out.strip().splitlines()
-    assert len(out) == 1
-    obj = json.loads(out[0])
-    assert obj["reference"] == "JP" and [r["model"] for r in obj["results"]] == [
-        "JP", "SpaM", "nolag"]
-    assert obj == json.loads((tmp_path / "out" / "evidence.json").read_text())
-    prov = json.loads((tmp_path / "out" / "provenance.json").read_text())
-    assert prov["command"].startswith("bayeslag compare --events")
-    assert main(["compare", "--events", str(pg), "--source", GRB, "--models", "JP",
-                 "--out", str(tmp_path / "bad")]) == 2
-
-
-@pytest.mark.slow
-def test_cmd_compare_two_sources_json(tmp_path, capsys):
-    """The command on two event files (quadrature only): exactly one JSON object on stdout,
-    the same numbers in DIR, and per-source ln B in the full record."""
-    grb = simulate(41, GRB, "JP", 60.0).event_list(0)
-    mkn = simulate(42, MKN, "JP", 0.0).event_list(0)
-    pg = write_events(grb, tmp_path / "grb.csv")
-    pm = write_events(mkn, tmp_path / "mkn.csv")
-    assert main(["compare", "--events", str(pg), "--source", GRB, "--events", str(pm),
-                 "--source", MKN, "--models", "JP,SpaM,nolag", "--evidence", "quadrature",
-                 "--out", str(tmp_path / "out"), "--json"]) == 0
-    out = capsys.readouterr().out.strip().splitlines()
-    assert len(out) == 1
-    obj = json.loads(out[0])
-    assert obj["reference"] == "JP" and {r["model"] for r in obj["results"]} == {
-        "JP", "SpaM", "nolag"}
-    assert obj == json.loads((tmp_path / "out" / "evidence.json").read_text())
-    full = json.loads((tmp_path / "out" / "comparison.json").read_text())
-    assert set(full["per_source"]) == {GRB, MKN}
-
-
 def test_compare_bad_input(tmp_path):
-    pairs = [(_events(GRB, 41, 0.0), load_source(GRB))]
+    pairs = [(simulated_events(GRB, 41, 0.0), load_source(GRB))]
     with pytest.raises(ValueError, match="at least two models"):
         compare_models(pairs, ["JP"], methods=["quadrature"])
     with pytest.raises(ValueError, match="unknown method"):

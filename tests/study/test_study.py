@@ -39,14 +39,15 @@ from bayeslag.study import (
     write_tables,
 )
 
-SOURCES = ("mkn501_magic2005", "grb090510_lat")
+from conftest import GRB, MKN, REPO_ROOT
+
+SOURCES = (MKN, GRB)
 CONFIG = StudyConfig(realizations=4, chunk_size=2, statistics=("boosted",),
                      injected_statistics=("boosted",), sources=SOURCES, models=("JP", "DSR2"),
                      seed=11)
 CONFIG_EXPR = ("StudyConfig(realizations=4, chunk_size=2, statistics=('boosted',), "
                "injected_statistics=('boosted',), sources=('mkn501_magic2005', "
                "'grb090510_lat'), models=('JP', 'DSR2'), seed=11)")
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _assert_tables_equal(a, b) -> None:
@@ -149,7 +150,7 @@ def test_resume_after_kill(reference, tmp_path):
         from bayeslag.study import StudyConfig, run_study
         run_study({CONFIG_EXPR}, {str(d)!r}, progress=False)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO,
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO_ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 300

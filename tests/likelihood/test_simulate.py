@@ -25,7 +25,8 @@ from bayeslag.physics import delay, kappa_star, lambda_planck
 from bayeslag.simulate import SimulatedBatch, simulate
 from bayeslag.sources import load_source
 
-KS_P_MIN = 1e-3  # false-failure rate 0.1 % per KS check
+from conftest import KS_P_MIN
+
 Z_MAX = 4.0  # |z| < 4: false-failure rate 6e-5 per check
 
 MKN = load_source("mkn501_magic2005")

@@ -5,11 +5,10 @@ same cells."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 
-NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+from conftest import NOTEBOOKS_DIR
 
 
 def _read(path):
@@ -26,8 +25,8 @@ def _sources(nb):
 def test_notebook_is_paired(name):
     import nbformat
 
-    script = _read(NOTEBOOKS / f"{name}.py")
-    paired = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    script = _read(NOTEBOOKS_DIR / f"{name}.py")
+    paired = nbformat.read(NOTEBOOKS_DIR / f"{name}.ipynb", as_version=4)
     assert _sources(script) == _sources(paired), (
         f"notebooks/{name}.ipynb is out of date: run "
         f"`jupytext --to ipynb notebooks/{name}.py -o notebooks/{name}.ipynb`")
@@ -38,7 +37,7 @@ def test_notebook_executes(name, tmp_path, monkeypatch):
     from nbclient import NotebookClient
 
     monkeypatch.setenv("BAYESLAG_FAST", "1")
-    nb = _read(NOTEBOOKS / f"{name}.py")
+    nb = _read(NOTEBOOKS_DIR / f"{name}.py")
     client = NotebookClient(nb, timeout=900, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     client.execute(env=dict(os.environ))

@@ -1,4 +1,4 @@
-"""NUTS posteriors (bayeslag.inference): exact 1-D checks, the DataTree, diagnostics, the CLI.
+"""NUTS posteriors (bayeslag.inference): exact 1-D checks, the DataTree, diagnostics, run_fit.
 
 Exact reference: for a λ-only model the posterior is one-dimensional, and
 :func:`bayeslag.inference.grid_posterior` computes it on 4001 nodes from the same likelihood
@@ -16,16 +16,11 @@ import json
 import math
 
 import arviz_stats as azs
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import xarray as xr
 
 import bayeslag  # noqa: F401  (float64)
-from bayeslag import likelihood as lk
-from bayeslag.cli import main
-from bayeslag.cli.fit import EXIT_DIAGNOSTICS_FAILED
-from bayeslag.events import write_events
 from bayeslag.inference import (
     diagnose,
     fit_summary,
@@ -36,27 +31,21 @@ from bayeslag.inference import (
 )
 from bayeslag.numpyro_models import build_model
 from bayeslag.physics import PLANCK_ENERGY_GEV, scale_from_lambda
-from bayeslag.priors import PriorConfig, parse_lambda_prior, parse_priors
-from bayeslag.simulate import simulate
+from bayeslag.priors import PriorConfig, PriorError, parse_lambda_prior, parse_priors
+from bayeslag.sources import load_source
 from bayeslag.workflows import run_fit
 
-GRB = "grb090510_lat"
-MKN = "mkn501_magic2005"
-NSIG = 4.0  # Monte Carlo standard errors allowed (module docstring)
+from conftest import FAST_NUTS as FAST
+from conftest import GRB, NSIG
+
 # 3000 draws: quantile MCSEs of ~3 % of the posterior sd, well above the grid error
 GRID_RUN = dict(num_warmup=500, num_samples=1500, num_chains=2, chain_method="sequential")
-FAST = dict(num_warmup=150, num_samples=100, num_chains=2, chain_method="sequential")
-
-
-def events(source, seed, lam=0.0, model="JP", boost=1.0):
-    b = simulate(seed, source, model, lam, boost=boost)
-    return lk.EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]),
-                        jnp.asarray(b.mask[0]))
 
 
 @pytest.fixture(scope="module")
-def grb():
-    return events(GRB, 31, lam=6.0)
+def grb(grb_lag6):
+    """GRB 090510 (60 events), JP λ = 6 s/TeV injected, seed 31 (conftest.grb_lag6)."""
+    return grb_lag6
 
 
 def _check_quantiles(draws_da, grid, probs):
@@ -200,63 +189,18 @@ def test_sample_rejects_bad_settings(grb):
 
 
 # ----------------------------------------------------------------------------------------------
-# the fit command
+# the fit workflow (the fit command: tests/cli/test_cli_fit.py)
 
 
-def _fit_args(tmp_path, path, *extra):
-    return ["fit", "--events", str(path), "--source", GRB, "--model", "JP",
-            "--lambda-prior", "normal:0:40", "--out", str(tmp_path / "fit"),
-            "--num-warmup", "150", "--num-samples", "100", "--num-chains", "2",
-            "--no-progress", *extra]
-
-
-def test_cmd_fit_end_to_end(tmp_path, capsys):
-    """Simulated events in a CSV file → ``bayeslag fit`` → posterior.nc, summary.json with
-    the documented keys, the dashboard; a short run fails the diagnostics (exit 3) unless
-    --accept-failed-diagnostics (exit 0)."""
-    batch = simulate(31, GRB, "JP", 6.0)
-    path = write_events(batch.event_list(0), tmp_path / "grb.csv")
-    rc = main(_fit_args(tmp_path, path))
-    captured = capsys.readouterr()
-    assert rc == EXIT_DIAGNOSTICS_FAILED
-    assert "diagnostics failed" in captured.err and "--accept-failed-diagnostics" in captured.err
-    out = tmp_path / "fit"
-    summary = json.loads((out / "summary.json").read_text())
-    for key in ("model", "sources", "lambda_mean", "lambda_ci68", "lambda_ci95",
-                "lambda_upper95_subluminal", "lambda_lower95_superluminal",
-                "Lambda_limit_subluminal_GeV", "Lambda_limit_superluminal_GeV", "r_hat",
-                "ess_bulk", "ess_tail", "divergences", "diagnostics_ok"):
-        assert key in summary, key
-    assert summary["model"] == "JP" and summary["sources"] == [GRB]
-    assert summary["diagnostics_ok"] is False and summary["accepted_failed_diagnostics"] is False
-    with xr.open_datatree(out / "posterior.nc", engine="h5netcdf") as dt:
-        assert dt.posterior.lam.shape == (2, 100)
-        prov = json.loads(dt.attrs["provenance"])
-    assert prov["config"]["lambda_prior"] == "normal:0:40" and "versions" in prov
-    assert json.loads((out / "provenance.json").read_text())["config"]["seed"] == 0
-    for name in ("trace", "rank", "posterior", "energy", "ess"):
-        assert (out / f"{name}.png").stat().st_size > 1000
-    assert not (out / "pair.png").exists()  # one variable: no pair plot
-    page = (out / "dashboard.html").read_text()
-    assert "posterior.png" in page and "λ 95 % upper limit" in page and "FAILED" in page
-
-    rc = main(_fit_args(tmp_path, path, "--accept-failed-diagnostics", "--json"))
-    captured = capsys.readouterr()
-    assert rc == 0
-    printed = json.loads(captured.out.strip().splitlines()[-1])
-    assert printed["accepted_failed_diagnostics"] is True
-
-
-def test_run_fit_with_nuisance_and_prior_file(tmp_path):
+def test_run_fit_with_nuisance_and_prior_file(tmp_path, grb):
     """A prior file with a nuisance parameter: the pair plot appears; --param fixes a card
     parameter and conflicts with a prior on it."""
     prior = tmp_path / "priors.toml"
-    # the priors of tests/test_sbc.py's nuisance model (one compiled sampler for both)
+    # the priors of tests/inference/test_sbc.py's nuisance model (one compiled sampler for both)
     prior.write_text('[lambda]\ndist = "normal"\nloc = 0.0\nscale = 15.0\n'
                      f'[nuisance.{GRB}]\n"spectrum.index" = '
                      '{ dist = "normal", loc = 1.6, scale = 0.15 }\n')
-    grb = events(GRB, 31, lam=6.0)
-    card = __import__("bayeslag.sources", fromlist=["load_source"]).load_source(GRB)
+    card = load_source(GRB)
     summary = run_fit([(grb, card)], "JP", prior_file=prior, out_dir=tmp_path / "n",
                       progress=False, **{k: v for k, v in FAST.items()})
     assert set(summary["parameters"]) == {"lam", f"{GRB}.spectrum.index"}
@@ -265,39 +209,6 @@ def test_run_fit_with_nuisance_and_prior_file(tmp_path):
 
     dsr_prior = tmp_path / "dsr.toml"
     dsr_prior.write_text('[parameters.eta3]\ndist = "normal"\nloc = 1.0\nscale = 0.5\n')
-    from bayeslag.priors import PriorError
-
     with pytest.raises(PriorError, match=r"--param: key 'eta3': parameter 'eta3' has a prior"):
         run_fit([(grb, card)], "DSR", prior_file=dsr_prior, lambda_prior="fixed:10",
                 params={"eta3": 1.0}, out_dir=tmp_path / "d", progress=False, **FAST)
-
-
-def test_cmd_fit_bad_input(tmp_path, capsys):
-    batch = simulate(31, GRB, "JP", 0.0)
-    path = write_events(batch.event_list(0), tmp_path / "grb.csv")
-    assert main([*_fit_args(tmp_path, path), "--num-samples", "0"]) == 2
-    assert "--num-samples must be >= 1" in capsys.readouterr().err
-    assert main([*_fit_args(tmp_path, path), "--source", MKN]) == 2
-    assert "come in pairs" in capsys.readouterr().err
-
-
-def test_fit_is_a_cli_command(tmp_path, capsys):
-    """``bayeslag fit`` is registered in the CLI; bad input exits 2 with a message that names
-    the problem (unknown card, malformed --lambda-prior), and nothing is written."""
-    from bayeslag.cli import main
-
-    with pytest.raises(SystemExit) as info:
-        main(["fit", "--help"])
-    assert info.value.code == 0
-    assert "--lambda-prior" in capsys.readouterr().out
-    batch = simulate(31, GRB, "JP", 0.0)
-    path = write_events(batch.event_list(0), tmp_path / "grb.csv")
-    base = ["fit", "--events", str(path), "--source", GRB, "--no-progress",
-            "--num-warmup", "10", "--num-samples", "10", "--num-chains", "1"]
-    assert main([*base, "--model", "NoSuchCard", "--out", str(tmp_path / "a")]) == 2
-    assert "NoSuchCard" in capsys.readouterr().err
-    assert main([*base, "--model", "JP", "--lambda-prior", "uniform:5",
-                 "--out", str(tmp_path / "b")]) == 2
-    assert "--lambda-prior" in capsys.readouterr().err
-    assert not (tmp_path / "a" / "posterior.nc").exists()
-    assert not (tmp_path / "b" / "posterior.nc").exists()

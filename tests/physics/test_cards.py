@@ -22,7 +22,7 @@ import bayeslag
 from bayeslag import cards, physics
 from bayeslag.cards import CardError, DispersionCard, Term
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import REPO_ROOT
 
 EXPECTED_CARDS = ("JP", "kappa_poincare", "RekaP", "SpaM", "CInd", "DSR1", "DSR2", "DSR", "mixed",
                   "JP2", "SpaM2")
@@ -451,7 +451,7 @@ def test_wheel_ships_and_finds_builtin_cards(tmp_path):
     there (pyproject.toml force-include; cards.builtin_dirs)."""
     wheel_dir = tmp_path / "wheel"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "--quiet", "-w", str(wheel_dir), str(REPO)], check=True, timeout=300,
+                    "--quiet", "-w", str(wheel_dir), str(REPO_ROOT)], check=True, timeout=300,
                    capture_output=True)
     (wheel,) = wheel_dir.glob("bayeslag-*.whl")
     with zipfile.ZipFile(wheel) as zf:

@@ -34,28 +34,21 @@ from bayeslag.inference.nuts import _COMPILED
 from bayeslag.numpyro_models import LagModel, ModelData, build_model, nuisance_fields
 from bayeslag.physics import kappa_star, lambda_from_scale
 from bayeslag.priors import Prior, PriorConfig, PriorError, parse_lambda_prior, parse_priors
-from bayeslag.simulate import simulate
 from bayeslag.sources import GaussianPulses, PowerLaw, load_source
 
-GRB = "grb090510_lat"
-MKN = "mkn501_magic2005"
+from conftest import FAST_NUTS, GRB, MKN, simulated_events
+
 REL = 1e-10
-
-
-def events(source, seed, lam=0.0, model="JP", boost=1.0):
-    b = simulate(seed, source, model, lam, boost=boost)
-    return lk.EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]),
-                        jnp.asarray(b.mask[0]))
 
 
 @pytest.fixture(scope="module")
 def grb_events():
-    return events(GRB, 11, lam=5.0)
+    return simulated_events(GRB, 11, lam=5.0)
 
 
 @pytest.fixture(scope="module")
 def mkn_events():
-    return events(MKN, 12, lam=20.0)
+    return simulated_events(MKN, 12, lam=20.0)
 
 
 _neg2_jit = jax.jit(lk.neg2_log_likelihood, static_argnums=(4,))
@@ -238,10 +231,10 @@ def test_same_shapes_do_not_retrace_or_recompile():
     """A second data set of the same shapes reuses the traced and compiled sampler: the
     model body is not traced again and the jitted chain function holds one compiled entry."""
     model = build_model("JP", [GRB], PriorConfig(lam=parse_lambda_prior("normal:0:40")))
-    first = model.data([events(GRB, 101, lam=2.0)])
-    second = model.data([events(GRB, 102, lam=-4.0)])
+    first = model.data([simulated_events(GRB, 101, lam=2.0)])
+    second = model.data([simulated_events(GRB, 102, lam=-4.0)])
     assert jnp.shape(first.events[0].time) == jnp.shape(second.events[0].time)
-    kw = dict(num_warmup=150, num_samples=100, num_chains=2, chain_method="sequential")
+    kw = FAST_NUTS
     dt1 = sample(model, first, rng_key=1, **kw)
     traces = model.trace_count
     # (other tests may have compiled this model object with other sampler settings: the

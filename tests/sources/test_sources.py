@@ -37,9 +37,9 @@ from bayeslag.sources import (
     source_model,
 )
 
-KS_P_MIN = 1e-3  # false-failure rate 0.1 % per KS check for a correct sampler
-CARDS = ["grb090510_lat", "grb190114c_magic", "mkn501_magic2005", "pks2155_hess2006"]
-MKN501_PATH = Path(__file__).resolve().parents[1] / "models" / "sources" / "mkn501_magic2005.toml"
+from conftest import CARDS, KS_P_MIN, MODELS_DIR
+
+MKN501_PATH = MODELS_DIR / "sources" / "mkn501_magic2005.toml"
 
 
 def quad(f, a, b, points=()):

@@ -60,10 +60,11 @@ from bayeslag.priors import Prior, PriorConfig, parse_priors
 from bayeslag.simulate import simulate
 from bayeslag.sources import PowerLaw, load_source
 
-PAPER_CARDS = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
-SOURCE = "grb090510_lat"
+from conftest import GRB as SOURCE
+from conftest import KS_P_MIN as P_MIN
+from conftest import PAPER_CARDS, simulated_events
+
 SIGMA_MU = 15.0  # prior sd of μ = λ κ_* [s/TeV]; the 60-event posterior sd is ≈ 5
-P_MIN = 1e-3
 
 
 @functools.partial(jax.jit, static_argnames=("num_events", "num_candidates"))
@@ -94,11 +95,6 @@ def draw_events(seed, lam, kappa, source_models, num_events=60, num_candidates=4
 
 def _stack(models):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *models)
-
-
-def _events(seed, lam, card, source=SOURCE):
-    b = simulate(seed, source, card, lam)
-    return EventData(jnp.asarray(b.time[0]), jnp.asarray(b.energy[0]), jnp.asarray(b.mask[0]))
 
 
 def _chi2_uniform(ranks, num_ranks, bins):
@@ -194,7 +190,8 @@ def test_sbc_nuts_nuisance_fast():
     """20 simulations (draw_events), NUTS 150 warm-up + 100 draws thinned to L = 19; too few
     simulations for χ² bins, so KS on the randomised ranks (r + U)/(L + 1), which are exactly
     uniform for a calibrated sampler (p > 1e-3 each). Seed 7. (Same model and warm-up as
-    tests/test_inference.py::test_run_fit_with_nuisance_and_prior_file: one compilation.)"""
+    tests/inference/test_inference.py::test_run_fit_with_nuisance_and_prior_file: one
+    compilation.)"""
     p_lam, p_idx, div = _nuisance_sbc(20, 150, 100, 5, None, seed=7, package_simulator=False)
     assert p_lam > P_MIN and p_idx > P_MIN, (p_lam, p_idx)
     assert div < 0.01
@@ -221,7 +218,7 @@ def test_sbc_nuts_every_paper_card(card):
                                                                          "scale": sd})))
     rng = np.random.default_rng(PAPER_CARDS.index(card))
     lam_true = rng.normal(0.0, sd, 200)
-    datas = [model.data([_events(9000 + i, float(lam), card)])
+    datas = [model.data([simulated_events(SOURCE, 9000 + i, float(lam), card)])
              for i, lam in enumerate(lam_true)]
     samples, diverging = sample_batch(model, datas, rng_key=PAPER_CARDS.index(card),
                                       num_warmup=500, num_samples=500)
