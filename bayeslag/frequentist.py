@@ -316,7 +316,7 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
     in μ = λκ (model-independent, forward-mode derivatives); every card's single-source and
     combined results are then found on the C¹ cubic Hermite interpolants Σ_S H_S(λ κ_S). The
     interpolation agrees with the exact search of :func:`lag_limits` to ~1e-6 relative
-    (tests/test_frequentist.py), far below the spread over realisations that the study
+    (tests/likelihood/test_frequentist.py), far below the spread over realisations that the study
     reports. Use :func:`lag_limits` for a single published data set.
     """
     require_x64()

@@ -6,7 +6,7 @@ ln Z = ln ∫ L(D | θ) p(θ) dθ with every constant included: the priors are n
 distributions (numpyro's ``log_prob``), the likelihood is the normalised unbinned density of
 :mod:`bayeslag.likelihood` (paper eq. realistic_pdf), and the sign-marginalised
 ``loguniform_scale`` prior carries its ½ per sign. Three independent estimators
-(:func:`log_evidence`), held against each other by ``tests/test_evidence.py``:
+(:func:`log_evidence`), held against each other by ``tests/evidence/test_evidence.py``:
 
 ``"quadrature"`` (ground truth, 1 or 2 scalar dimensions)
     Deterministic quadrature of likelihood × prior in the sampled coordinates (λ; for the
@@ -40,7 +40,7 @@ distributions (numpyro's ``log_prob``), the likelihood is the normalised unbinne
     Frühwirth-Schnatter (2004) as in Gronau et al. eq. 15–17, with the autocorrelation of the
     posterior-draw term from arviz-stats' ESS of that term; ``log_evidence_error`` = √RE² (the
     relative error of Z is the absolute error of ln Z). TOOLING.md measured this estimate
-    1.1–1.4× too small on known problems; tests/test_evidence.py measures it again.
+    1.1–1.4× too small on known problems; tests/evidence/test_evidence.py measures it again.
 ``"nested"``
     blackjax nested slice sampling (``blackjax.nss``, Yallup, Kroupa & Handley 2026) on the
     unconstrained space: the prior of a particle is the sum of the prior ``log_prob`` and the

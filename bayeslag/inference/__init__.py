@@ -10,7 +10,7 @@ non-finite initial log density is an error), warm-up (step size by dual averagin
 mass matrix by Welford; dense when more than one site is sampled) and the draws of one chain
 are one jitted function, compiled once per model, sampler configuration and data shapes and
 kept in a cache: a second data set of the same shapes reuses it (no retrace, no recompile —
-``tests/test_numpyro_models.py`` checks both). ``numpyro.infer.MCMC`` is not used as the
+``tests/inference/test_numpyro_models.py`` checks both). ``numpyro.infer.MCMC`` is not used as the
 driver because in numpyro 0.22 its collection loop is re-jitted with a fresh static argument
 on every ``run()`` and for every chain of a sequential run (measured: 2.8 s of XLA compilation
 per chain and run for a 60-event source), which would dominate SBC and study loops.

@@ -79,7 +79,7 @@ class PowerLaw(NamedTuple):
 # Composite Gauss–Legendre rule in log E for the cutoff power law: the integrand
 # exp((1−γ)x − e^x/E_cut) is entire, and 8 panels × 32 nodes reach 1e-13 relative accuracy
 # against scipy.integrate.quad for E_cut from 0.1 E_min to 100 E_max over 3 decades in energy
-# (tests/test_sources.py::test_cutoff_normalisation_vs_quad).
+# (tests/sources/test_sources.py::test_cutoff_normalisation_vs_quad).
 _CUTOFF_PANELS = 8
 _CUTOFF_NODES = 32
 

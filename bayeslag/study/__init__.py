@@ -52,7 +52,7 @@ and converges slowly). Measured interpolation errors of −2 ln L, max over the 
 L < L_min + 60 (within ±60 s/TeV of it), boosted, λ = 0 and the JP Planck lag (3 realisations
 each): PKS 2155-304 (65 points) ≤ 2.3e-3, Mkn 501 (65) ≤ 5.8e-3, GRB 090510 (513) ≤ 2.4e-4,
 GRB 190114C (513) ≤ 1.3e-2 (0.33 with 129 points at the injected lag). Posterior limits and
-ln Z against the exact likelihood: tests/test_study.py.
+ln Z against the exact likelihood: tests/study/test_study.py.
 
 Chunks, seeds and resuming
 --------------------------
@@ -70,7 +70,7 @@ Executors
 ``"local"`` runs the chunks in this process; ``"dask"`` submits the same functions to a
 dask.distributed cluster (a ``LocalCluster`` of ``n_workers`` when no ``address`` is given).
 Workers only compute: the client process writes every file, so remote workers need no shared
-file system. Both give bit-identical files (tests/test_study.py).
+file system. Both give bit-identical files (tests/study/test_study.py).
 
 Submodules
 ----------
