@@ -21,8 +21,9 @@
 # Savage–Dickey cross-check. It calls only the public API, the functions `bayeslag compare`
 # uses, and writes the same report.
 #
-# With `BAYESLAG_FAST=1` in the environment (the test suite sets it) the chains are short and
-# nested sampling is left out; the numbers are then only illustrative.
+# With `BAYESLAG_FAST=1` in the environment (the test suite sets it) the chains are short,
+# nested sampling is left out and so is SpaM (each card compiles its own sampler); the numbers
+# are then only illustrative.
 
 # %%
 import os
@@ -43,7 +44,9 @@ FAST = os.environ.get("BAYESLAG_FAST") == "1"
 SETTINGS = (dict(num_warmup=200, num_samples=300, num_chains=2) if FAST
             else dict(num_warmup=1000, num_samples=1000, num_chains=4))
 METHODS = ["quadrature", "bridge"] if FAST else ["quadrature", "bridge", "nested"]
-print(f"bayeslag {bayeslag.__version__}; sampler settings {SETTINGS}; estimators {METHODS}")
+MODELS = ["JP", "DSR2", "nolag"] if FAST else ["JP", "DSR2", "SpaM", "nolag"]
+print(f"bayeslag {bayeslag.__version__}; sampler settings {SETTINGS}; estimators {METHODS}; "
+      f"models {MODELS}")
 
 # %% [markdown]
 # ## Data: a strong JP lag
@@ -66,7 +69,7 @@ for name, seed in (("grb090510_lat", 7), ("mkn501_magic2005", 8)):
 # does not depend on the card, so this is one prior on Λ).
 
 # %%
-result = compare_models(pairs, ["JP", "DSR2", "SpaM", "nolag"], methods=METHODS,
+result = compare_models(pairs, MODELS, methods=METHODS,
                         lambda_prior="uniform:-300:300", seed=1, **SETTINGS)
 for row in result_json(result)["results"]:
     print(f"{row['model']:6s} {row['method']:10s} ln Z = {row['log_evidence']:12.3f} "
