@@ -417,13 +417,21 @@ def test_power_law_cdf_ppf_property(index, u, log_range):
 @given(mean=st.floats(-5.0, 5.0), sigma=st.floats(0.01, 5.0),
        cuts=st.lists(st.floats(-30.0, 30.0), min_size=3, max_size=3))
 def test_integral_additivity_property(mean, sigma, cuts):
-    """Property: ∫_a^b + ∫_b^c = ∫_a^c and ∫_a^b ≥ 0 for a ≤ b (both Gaussian templates)."""
+    """Property: ∫_a^b + ∫_b^c = ∫_a^c and ∫_a^b ≥ 0 for a ≤ b (both Gaussian templates).
+
+    Tolerance: 1e-12 relative, and 16 ulp of the template's total mass absolute. Each integral
+    is a difference of cumulative values of size up to the total mass (√(2π) σ per unit peak,
+    ≤ 3 √(π/2) σ here), so a narrow interval near a pulse centre carries a rounding error of a
+    few ulp of that mass, far above 1e-12 of its own small value (hypothesis found cuts
+    0 < 1e-5 at a centred pulse: 1.4e-16 absolute, 1.4e-11 relative).
+    """
     a, b, c = sorted(cuts)
+    mass_bound = 3.0 * math.sqrt(math.pi / 2.0) * sigma
     for template in (GaussianPulses((mean,), (sigma,), (1.0,)),
                      AsymmetricGaussianPulses((mean,), (sigma,), (2 * sigma,), (1.0,))):
         ab, bc, ac = (float(template.integral(x, y)) for x, y in ((a, b), (b, c), (a, c)))
         assert ab >= 0.0 and bc >= 0.0
-        assert ab + bc == pytest.approx(ac, rel=1e-12, abs=1e-300)
+        assert ab + bc == pytest.approx(ac, rel=1e-12, abs=16 * 2.3e-16 * mass_bound)
 
 
 # ----------------------------------------------------------------------------------------------
