@@ -180,3 +180,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for i, item in enumerate(items):
         first.setdefault(units[id(item)], i)
     items.sort(key=lambda it: (-_UNIT_COST.get(units[id(it)], 0), first[units[id(it)]]))
+
+
+# ----------------------------------------------------------------------------------------------
+# hypothesis: a fixed example stream in CI (CI=true), so that a property test cannot fail by
+# the luck of the draw there; locally every run explores new examples (hypothesis' default).
+def _hypothesis_profile() -> None:
+    from hypothesis import settings
+
+    settings.register_profile("ci", derandomize=True, database=None)
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        settings.load_profile("ci")
+
+
+_hypothesis_profile()
