@@ -12,6 +12,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpyro
 
 from bayeslag._internal.config import require_x64
 from bayeslag.cards import DispersionCard, load
@@ -41,6 +42,13 @@ from bayeslag.sources import (
     SourceModel,
     load_source,
 )
+
+# arviz-base imports numpyro lazily (importlib.util.LazyLoader): when it was imported first,
+# sys.modules["numpyro"] is a lazy stub, and a first `from numpyro.distributions import ...`
+# then executes numpyro.distributions twice, leaving the module numpyro.primitives sees without
+# its `distribution` attribute (AttributeError in numpyro.factor). Reading an attribute of the
+# package loads it for real before anything below imports a submodule.
+numpyro.__version__  # noqa: B018
 
 __all__ = ["LagModel", "build_model", "model_data"]
 

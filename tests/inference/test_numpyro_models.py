@@ -369,3 +369,15 @@ def test_model_layer_does_not_import_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
     assert out.stdout.strip() == "[]"
+
+
+def test_numpyro_after_a_lazy_arviz_import():
+    """arviz-base imports numpyro lazily; bayeslag must still see a whole numpyro.distributions
+    (a first submodule import through the lazy stub left it without ``distribution``, and
+    numpyro.factor then failed; tests/inference run alone showed it)."""
+    code = ("import arviz_base, bayeslag.numpyro_models; "
+            "from numpyro.distributions import biject_to; import numpyro.distributions as d; "
+            "import sys; print(hasattr(d, 'distribution'), 'matplotlib' in sys.modules)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True)
+    assert res.stdout.split() == ["True", "False"]
