@@ -212,3 +212,12 @@ def test_limits_combined_and_errors(tmp_path, capsys):
     # unpaired arguments
     assert main(["limits", "--events", str(a), "--model", "JP"]) == 2
     assert "pairs" in capsys.readouterr().err
+
+
+def test_reproduce_quick_settings_agree():
+    """The CLI keeps its own copy of the --quick settings (so that building the parser imports
+    no study code); it must equal the workflow's."""
+    from bayeslag.cli.reproduce import QUICK as cli_quick
+    from bayeslag.workflows.reproduce import QUICK as workflow_quick
+
+    assert cli_quick == workflow_quick
