@@ -81,8 +81,11 @@ def normalise(obj: Any, tmp: str) -> Any:
     if isinstance(obj, list):
         return [normalise(v, tmp) for v in obj]
     if isinstance(obj, str):
-        return (obj.replace(tmp, "{tmp}").replace(str(DATA_DIR), "{data}")
-                .replace(str(REPO_ROOT), "{repo}"))
+        # the data folder may be reached through a link (CI lays shared/ beside the clone):
+        # both its spelling and its resolved path stand for {data}
+        for data in sorted({str(DATA_DIR.resolve()), str(DATA_DIR)}, key=len, reverse=True):
+            obj = obj.replace(data, "{data}")
+        return obj.replace(tmp, "{tmp}").replace(str(REPO_ROOT), "{repo}")
     return obj
 
 
