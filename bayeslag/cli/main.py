@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from bayeslag.cli import (
     compare,
@@ -20,7 +23,26 @@ from bayeslag.cli import (
 )
 from bayeslag.cli._common import CLIError
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OS", "EXIT_USAGE",
+           "build_parser", "main"]
+
+#: Exit status of a user error: a bad option, card, event file or path (one line on stderr).
+EXIT_USAGE = 2
+#: Exit status when the system refuses: a full disk, a read-only folder, no memory.
+EXIT_OS = 1
+#: Exit status after Ctrl-C (128 + SIGINT, as the shell reports it).
+EXIT_INTERRUPTED = 130
+#: Exit status of an unexpected internal error (a bug: please report it).
+EXIT_INTERNAL = 70
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit with status 2."""
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
 
 #: The command modules in the order ``bayeslag --help`` lists them.
 COMMANDS = (models, kappa, sources, simulate, events, limits, coverage, fit, compare,
@@ -31,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``bayeslag`` with every sub-command registered."""
     from importlib.metadata import PackageNotFoundError, version
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="bayeslag",
         description="Bayesian tests of modified photon dispersion relations with gamma-ray lags.")
     try:
@@ -48,11 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``bayeslag`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status.
 
-    User errors (an unknown model, a malformed card, bad input) print one line on stderr and
-    return 2.
+    Every failure is one line on stderr, ``bayeslag COMMAND: error: ...``, and an exit status:
+    :data:`EXIT_USAGE` (2) for a user error (an unknown model, a malformed card, bad input, an
+    existing output), :data:`EXIT_OS` (1) when the system refuses (a full disk, a read-only
+    folder, too little memory), :data:`EXIT_INTERRUPTED` (130) after Ctrl-C and
+    :data:`EXIT_INTERNAL` (70) for an unexpected error, which is a bug (set ``BAYESLAG_DEBUG=1``
+    to see its traceback). Outputs are written atomically, so none of these leaves a partial
+    file behind.
     """
-    from bayeslag._internal.toml import CardError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(argv) if argv is not None else sys.argv[1:]
@@ -61,13 +86,59 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         return args.run_command(args)
-    except (CLIError, CardError, FileNotFoundError, ValueError) as exc:
-        print(f"bayeslag {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyError as exc:
-        print(f"bayeslag {args.command}: error: {exc.args[0] if exc.args else exc}",
-              file=sys.stderr)
-        return 2
+    except BaseException as exc:  # noqa: BLE001 - every failure becomes one line
+        if isinstance(exc, SystemExit | GeneratorExit):
+            raise
+        if os.environ.get("BAYESLAG_DEBUG") == "1" and not isinstance(exc, KeyboardInterrupt):
+            raise
+        status, message = describe_failure(exc, args)
+        print(f"bayeslag {args.command}: {message}", file=sys.stderr)
+        return status
+
+
+def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int, str]:
+    """The exit status and the one-line message of a failed command."""
+    from bayeslag._internal.toml import CardError
+
+    if isinstance(exc, KeyboardInterrupt):
+        resumable = getattr(args, "resumable", False)
+        return EXIT_INTERRUPTED, ("interrupted; rerun the same command to resume" if resumable
+                                  else "interrupted; nothing was written")
+    if isinstance(exc, FileExistsError):
+        return EXIT_USAGE, f"error: {exc}"
+    if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)):
+        return EXIT_USAGE, f"error: {_os_text(exc)}"
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS,
+                                                    errno.EACCES, errno.EPERM, errno.EIO,
+                                                    errno.ENOMEM, errno.EFBIG):
+        return EXIT_OS, f"error: {_os_text(exc)}; nothing was changed"
+    if isinstance(exc, OSError):
+        return EXIT_OS, f"error: {_os_text(exc)}"
+    if isinstance(exc, MemoryError):
+        return EXIT_OS, ("error: out of memory; ask for fewer realisations or events "
+                         "(--realizations, --boost)")
+    if isinstance(exc, RecursionError):
+        return EXIT_USAGE, "error: input nested too deeply to read"
+    if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)):
+        return EXIT_USAGE, f"error: {_one_line(str(exc))}"
+    if isinstance(exc, KeyError):
+        return EXIT_USAGE, f"error: {_one_line(str(exc.args[0] if exc.args else exc))}"
+    if type(exc).__name__ == "XlaRuntimeError" and "RESOURCE_EXHAUSTED" in str(exc):
+        return EXIT_OS, "error: out of memory in XLA; ask for fewer realisations or events"
+    return EXIT_INTERNAL, (f"internal error: {type(exc).__name__}: {_one_line(str(exc))} "
+                           "(a bug; rerun with BAYESLAG_DEBUG=1 for the traceback and "
+                           "report it)")
+
+
+def _os_text(exc: OSError) -> str:
+    text = exc.strerror or str(exc)
+    names = [n for n in (exc.filename, exc.filename2) if n]
+    return f"{text}: {' -> '.join(str(n) for n in names)}" if names else _one_line(str(exc))
+
+
+def _one_line(text: str, width: int = 600) -> str:
+    line = " ".join(text.split())
+    return line if len(line) <= width else line[: width - 1] + "…"
 
 
 if __name__ == "__main__":  # pragma: no cover
