@@ -58,6 +58,9 @@ from bayeslag.cards import DispersionCard
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, delay, kappa_star
 from bayeslag.sources import SourceCard, SourceModel, choose, load_source
 
+#: Most events (all realisations) one :func:`simulate` call makes: XLA indexes with int32.
+MAX_BATCH_EVENTS = 2**31 - 1
+
 __all__ = ["SimulatedBatch", "emission_window", "signal_acceptance", "simulate"]
 
 # Independent random streams of one realisation (jax.random.fold_in data).
@@ -438,6 +441,11 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
         raise ValueError(f"lam must be finite, got {lam!r}")
     num_realizations = int(num_realizations)
     mean_events = boost * card.num_events
+    if mean_events * num_realizations > MAX_BATCH_EVENTS:
+        raise ValueError(f"{num_realizations} realisations of {mean_events:.4g} events "
+                         f"({mean_events * num_realizations:.3g} in all) exceed the "
+                         f"{MAX_BATCH_EVENTS:.3g} events one batch may hold (int32 indexing "
+                         "in XLA); simulate fewer realisations or a smaller boost per call")
     num_events = max(1, round(mean_events))
 
     key, seed = as_key(rng_key), int_seed(rng_key)

@@ -14,18 +14,24 @@ from collections.abc import Sequence
 from typing import Any
 
 __all__ = [
+    "MAX_SEED",
     "CLIError",
     "add_cosmology_options",
     "add_event_options",
     "card_for_order",
     "check_counts",
+    "check_memory",
     "cosmology",
     "csv_list",
     "event_source_pairs",
+    "finite_float",
     "float_list",
+    "nonnegative_int",
     "params",
+    "positive_int",
     "print_json",
     "read_event_file",
+    "seed",
     "set_host_devices",
     "short",
     "table",
@@ -34,6 +40,80 @@ __all__ = [
 
 class CLIError(Exception):
     """A user error the CLI reports in one line (exit status 2)."""
+
+
+#: Seeds are integers in [0, MAX_SEED] (a 63-bit PRNG seed: JAX and NumPy take it exactly).
+MAX_SEED = 2**63 - 1
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(str(text).strip(), 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
+    value = _integer(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an integer ≥ 0."""
+    value = _integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def seed(text: str) -> int:
+    """An argparse type: a seed, an integer in [0, 2**63 - 1]."""
+    value = _integer(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63 - 1], got {value}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (NaN and ±inf refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _available_memory() -> int:
+    """Bytes of memory available now (MemAvailable; else all physical memory)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 2**34
+
+
+def check_memory(num_bytes: float, what: str, advice: str) -> None:
+    """Refuse work that needs more than half the available memory (before it starts).
+
+    ``what`` says what would be allocated, ``advice`` which option to lower.
+    """
+    avail = _available_memory()
+    if not math.isfinite(num_bytes) or num_bytes > avail / 2:
+        raise CLIError(f"{what} needs about {num_bytes / 2**30:.3g} GiB of memory, more than "
+                       f"half of the {avail / 2**30:.3g} GiB available; {advice}")
 
 
 def float_list(values: Sequence[str] | None) -> list[float]:
@@ -79,7 +159,11 @@ def cosmology(args: argparse.Namespace) -> Any:
     try:
         return Cosmology.flat(H0=args.H0, Om0=args.Om0)
     except ValueError as exc:
-        raise CLIError(str(exc)) from None
+        text = str(exc)
+        for name in ("H0", "Om0"):
+            if text.startswith(name + " "):
+                text = "--" + text
+        raise CLIError(text) from None
 
 
 def print_json(obj: Any) -> None:
@@ -147,8 +231,8 @@ def set_host_devices(num_chains: int) -> None:
 
 def add_cosmology_options(p: argparse.ArgumentParser) -> None:
     """``--H0`` and ``--Om0`` (flat ΛCDM)."""
-    p.add_argument("--H0", type=float, default=73.0, help="Hubble constant [km/s/Mpc] (73)")
-    p.add_argument("--Om0", type=float, default=0.315, help="matter density (0.315); flat")
+    p.add_argument("--H0", type=finite_float, default=73.0, help="Hubble constant [km/s/Mpc] (73)")
+    p.add_argument("--Om0", type=finite_float, default=0.315, help="matter density (0.315); flat")
 
 
 def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None:
@@ -193,18 +277,50 @@ def event_source_pairs(args: argparse.Namespace) -> list[tuple[Any, Any]]:
     for path, name in zip(events, sources, strict=True):
         card = load_source(name)
         lst = read_event_file(path, args)
-        if lst.num_realizations > 1:
-            if args.realization is None:
-                raise CLIError(f"{path} holds {lst.num_realizations} realisations; choose one "
-                               "with --realization K")
-            parts = lst.split_realizations()
-            if not 0 <= args.realization < len(parts):
-                raise CLIError(f"--realization {args.realization} out of range for {path} "
-                               f"(0..{len(parts) - 1})")
-            lst = parts[args.realization]
+        if lst.num_realizations > 1 or (args.realization is not None
+                                        and lst.realization is not None):
+            lst = _pick_realization(lst, path, args.realization)
+        elif args.realization is not None:
+            raise CLIError(f"--realization {args.realization}: {path} has no realization "
+                           "column (it holds one data set)")
         try:
             data = event_data(lst, card, on_outside=args.on_outside)
         except ValueError as exc:
-            raise CLIError(f"{path}: {exc}") from None
+            text = str(exc).replace("on_outside='drop'", "--on-outside drop")
+            raise CLIError(f"{path}: {text}") from None
         pairs.append((data, card))
     return pairs
+
+
+def _label_ranges(labels: Sequence[int]) -> str:
+    """``0-4, 7, 9-12`` for sorted distinct integers."""
+    parts: list[str] = []
+    start = prev = None
+    for v in labels:
+        if start is None:
+            start = prev = v
+        elif v == prev + 1:
+            prev = v
+        else:
+            parts.append(f"{start}" if start == prev else f"{start}-{prev}")
+            start = prev = v
+    if start is not None:
+        parts.append(f"{start}" if start == prev else f"{start}-{prev}")
+    return ", ".join(parts)
+
+
+def _pick_realization(lst: Any, path: str, label: int | None) -> Any:
+    """The rows of the realisation *labelled* ``label`` (not the label-th one present)."""
+    import numpy as np
+
+    labels = np.unique(lst.realization)
+    if label is None:
+        raise CLIError(f"{path} holds {labels.size} realisations (labels "
+                       f"{_label_ranges(labels.tolist())}); choose one with --realization K")
+    if label not in set(labels.tolist()):
+        raise CLIError(f"--realization {label}: no realisation with that label in {path} "
+                       f"(labels present: {_label_ranges(labels.tolist())})")
+    for part in lst.split_realizations():
+        if int(part.realization[0]) == label:
+            return part
+    raise CLIError(f"--realization {label}: not found in {path}")  # pragma: no cover

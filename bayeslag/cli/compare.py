@@ -12,6 +12,7 @@ from bayeslag.cli._common import (
     cosmology,
     csv_list,
     event_source_pairs,
+    seed,
     set_host_devices,
 )
 
@@ -30,7 +31,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lambda-prior", metavar="SPEC", default=None,
                    help="as in bayeslag fit; default: one uniform prior for all cards")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an output folder that holds another run's results (as a "
+                   "whole, once this run is complete)")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--num-warmup", type=int, default=1000)
     p.add_argument("--num-samples", type=int, default=1000)
     p.add_argument("--num-chains", type=int, default=4)
@@ -62,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
                                 num_samples=args.num_samples, num_chains=args.num_chains,
                                 num_live=args.num_live, per_source=not args.no_per_source,
                                 progress=args.progress, cosmo=cosmology(args),
-                                command=getattr(args, "argv", None))
+                                command=getattr(args, "argv", None),
+                                overwrite=args.overwrite)
     if args.json:
         print(json.dumps(result_json(result)))
     else:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bayeslag.cli._common import print_json, table
+from bayeslag.cli._common import CLIError, finite_float, print_json, seed, table
 
 __all__ = ["register", "run"]
 
@@ -18,10 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default="JP", help="card used to inject the lag")
     p.add_argument("--analysis-model", action="append",
                    help="card(s) used in the analysis (default: --model)")
-    p.add_argument("--lag", type=float, default=0.0, help="injected λ [s/TeV^I]")
-    p.add_argument("--boost", type=float, default=1.0)
+    p.add_argument("--lag", type=finite_float, default=0.0, help="injected λ [s/TeV^I]")
+    p.add_argument("--boost", type=finite_float, default=1.0)
     p.add_argument("--realizations", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", help="write the result as JSON (with provenance)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run_command=run)
@@ -32,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
     from bayeslag._internal.jsonio import provenance, write_json
     from bayeslag.validation import coverage_and_bias
 
+    if not 1 <= args.realizations <= 1_000_000:
+        raise CLIError(f"--realizations must be in [1, 1000000], got {args.realizations}")
+    if not 0 < args.boost <= 1e6:
+        raise CLIError(f"--boost must be in (0, 1e6], got {args.boost:g}")
     sources = [x for v in args.source for x in v.split(",") if x]
     models = [x for v in (args.analysis_model or [args.model]) for x in v.split(",") if x]
     result = coverage_and_bias(sources, args.model, args.lag, boost=args.boost,

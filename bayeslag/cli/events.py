@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bayeslag.cli._common import print_json, read_event_file
+from bayeslag.cli._common import finite_float, print_json, read_event_file
 
 __all__ = ["register", "run"]
 
@@ -18,12 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV); several "
                        "DL3 runs are concatenated")
     p.add_argument("path", nargs="+")
-    p.add_argument("--on-region", type=float, default=None, metavar="DEG",
+    p.add_argument("--on-region", type=finite_float, default=None, metavar="DEG",
                    help="keep events within DEG of the source position (DL3 RA_OBJ/DEC_OBJ)")
-    p.add_argument("--t-start", type=float, default=None, help="time window start [s]")
-    p.add_argument("--t-stop", type=float, default=None, help="time window stop [s]")
+    p.add_argument("--t-start", type=finite_float, default=None, help="time window start [s]")
+    p.add_argument("--t-stop", type=finite_float, default=None, help="time window stop [s]")
     p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
-    p.add_argument("--bin-width", type=float, default=300.0, help="light-curve bin [s]")
+    p.add_argument("--bin-width", type=finite_float, default=300.0, help="light-curve bin [s]")
     p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")

@@ -15,6 +15,7 @@ from bayeslag.cli._common import (
     cosmology,
     event_source_pairs,
     params,
+    seed,
     set_host_devices,
 )
 
@@ -39,12 +40,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="hold a card parameter at a value, e.g. eta3=1")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an output folder that holds another run's results (as a "
+                   "whole, once this run is complete)")
     p.add_argument("--num-warmup", type=int, default=1000)
     p.add_argument("--num-samples", type=int, default=1000)
     p.add_argument("--num-chains", type=int, default=4)
     p.add_argument("--chain-method", choices=("parallel", "sequential", "vectorized"),
                    default=None, help="default: parallel when there is a device per chain")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--pointwise", choices=("auto", "event", "source"), default="auto",
                    help="log_likelihood group per event or per source (auto: by size)")
     p.add_argument("--accept-failed-diagnostics", action="store_true",
@@ -78,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
                       progress=not args.no_progress, params=params(args.param) or None,
                       cosmo=cosmology(args), chain_method=args.chain_method,
                       pointwise=args.pointwise, dashboard=not args.no_dashboard,
-                      command=getattr(args, "argv", None))
+                      command=getattr(args, "argv", None), overwrite=args.overwrite)
     if args.json:
         print(dumps(summary))
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import os
 import sys
@@ -86,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         return args.run_command(args)
-    except BaseException as exc:  # noqa: BLE001 - every failure becomes one line
+    except BaseException as exc:  # every failure becomes one line
         if isinstance(exc, SystemExit | GeneratorExit):
             raise
         if os.environ.get("BAYESLAG_DEBUG") == "1" and not isinstance(exc, KeyboardInterrupt):
@@ -104,6 +105,10 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
         resumable = getattr(args, "resumable", False)
         return EXIT_INTERRUPTED, ("interrupted; rerun the same command to resume" if resumable
                                   else "interrupted; nothing was written")
+    if isinstance(exc, BrokenPipeError):  # the reader of stdout went away (| head): quietly
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141, "stdout closed"
     if isinstance(exc, FileExistsError):
         return EXIT_USAGE, f"error: {exc}"
     if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)):
@@ -119,7 +124,8 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
                          "(--realizations, --boost)")
     if isinstance(exc, RecursionError):
         return EXIT_USAGE, "error: input nested too deeply to read"
-    if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)):
+    if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)) or getattr(
+            exc, "user_error", False):
         return EXIT_USAGE, f"error: {_one_line(str(exc))}"
     if isinstance(exc, KeyError):
         return EXIT_USAGE, f"error: {_one_line(str(exc.args[0] if exc.args else exc))}"

@@ -6,7 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
-from bayeslag.cli._common import CLIError, add_cosmology_options, cosmology, csv_list
+from bayeslag.cli._common import (
+    CLIError,
+    add_cosmology_options,
+    cosmology,
+    csv_list,
+    finite_float,
+    seed,
+)
 
 __all__ = ["register", "run"]
 
@@ -26,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma list for the no-lag limit study ('' for none)")
     p.add_argument("--injected-model", default="JP",
                    help="card of the injected lag (Λ = E_P) for Figs. 3 and 4 (JP)")
-    p.add_argument("--injected-lambda", type=float, default=None, metavar="LAMBDA",
+    p.add_argument("--injected-lambda", type=finite_float, default=None, metavar="LAMBDA",
                    help="injected λ [s TeV^-I] (default: Λ = E_P, 34.62 s/TeV at H0 = 73)")
     p.add_argument("--injected-statistics", default="boosted",
                    help="comma list of statistics simulated with the lag ('' for none)")
@@ -37,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--executor", choices=("local", "dask"), default="local")
     p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (dask)")
-    p.add_argument("--seed", type=int, default=20260701)
+    p.add_argument("--seed", type=seed, default=20260701)
     p.add_argument("--chunk-size", type=int, default=None,
                    help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")
     p.add_argument("--quick", action="store_true",
@@ -45,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     add_cosmology_options(p)
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an output folder that holds another run's results (as a "
+                   "whole, once this run is complete)")
     p.add_argument("--json", action="store_true", help="print the checks as one JSON object")
     p.set_defaults(run_command=run)
 
@@ -53,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the study and print how many of the paper's statements agree."""
     from bayeslag.workflows.reproduce import reproduce
 
+    args.resumable = True  # Ctrl-C: "interrupted; rerun the same command to resume"
     realizations = args.realizations if args.realizations is not None else (
         QUICK["realizations"] if args.quick else 1000)
     chunk = args.chunk_size if args.chunk_size is not None else (
@@ -69,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                     seed=args.seed, chunk_size=min(chunk, realizations),
                     executor=args.executor, address=args.address, n_workers=args.workers,
                     progress=not args.no_progress, cosmo=cosmology(args),
-                    command=getattr(args, "argv", None))
+                    command=getattr(args, "argv", None), overwrite=args.overwrite)
     if args.json:
         print(json.dumps({"checks": res["checks"], "timings": res["timings"]}, default=str))
     else:

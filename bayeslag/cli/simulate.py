@@ -6,9 +6,22 @@ import argparse
 import math
 from pathlib import Path
 
-from bayeslag.cli._common import CLIError, card_for_order, params, print_json
+from bayeslag.cli._common import (
+    CLIError,
+    card_for_order,
+    check_memory,
+    finite_float,
+    params,
+    print_json,
+    seed,
+)
 
-__all__ = ["register", "run"]
+__all__ = ["MAX_BOOST", "MAX_REALIZATIONS", "register", "run"]
+
+#: Most realisations one command simulates (more: run several commands with other seeds).
+MAX_REALIZATIONS = 1_000_000
+#: Largest --boost (× the card's number of events).
+MAX_BOOST = 1e6
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,13 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", required=True, metavar="NAME|CARD.toml")
     p.add_argument("--model", required=True, metavar="NAME|CARD.toml",
                    help="dispersion card giving κ_*(z) and the order")
-    p.add_argument("--lag", type=float, required=True, metavar="LAMBDA",
+    p.add_argument("--lag", type=finite_float, required=True, metavar="LAMBDA",
                    help="λ [s/TeV^I]; 0 for no lag (34.6 is Λ = E_P for JP at H0 = 73)")
     p.add_argument("--order", type=int, default=None,
                    help="order I; selects the card's order-I variant (JP --order 2 → JP2)")
-    p.add_argument("--boost", type=float, default=1.0, help="× the card's number of events")
+    p.add_argument("--boost", type=finite_float, default=1.0, help="× the card's number of events")
     p.add_argument("--realizations", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--mode", choices=("fixed", "poisson"), default="fixed")
     p.add_argument("--param", action="append", metavar="NAME=VALUE")
     p.add_argument("--split", action="store_true",
@@ -43,24 +56,41 @@ def run(args: argparse.Namespace) -> int:
 
     source = load_source(args.source)
     card = card_for_order(args.model, args.order)
-    if args.realizations < 1:
-        raise CLIError(f"--realizations must be >= 1, got {args.realizations}")
-    if not args.boost > 0:
-        raise CLIError(f"--boost must be > 0, got {args.boost}")
-    if not math.isfinite(args.lag):
-        raise CLIError(f"--lag must be finite, got {args.lag}")
+    if not 1 <= args.realizations <= MAX_REALIZATIONS:
+        raise CLIError(f"--realizations must be in [1, {MAX_REALIZATIONS}], got "
+                       f"{args.realizations}")
+    if not 0 < args.boost <= MAX_BOOST:
+        raise CLIError(f"--boost must be in (0, {MAX_BOOST:g}], got {args.boost:g}")
     out = Path(args.out)
     if out.suffix.lower() not in (".fits", ".fit", ".csv", ".tsv", ".gz"):
         raise CLIError(f"--out must end in .fits or .csv (got {out.name})")
+    per_realization = args.boost * source.num_events
+    if args.mode == "poisson":
+        per_realization += 10 * math.sqrt(per_realization) + 10
+    # time, energy (float64) and mask per event, a few copies while simulating and writing
+    check_memory(per_realization * args.realizations * 17 * 4,
+                 f"{args.realizations} realisations of {per_realization:.4g} events",
+                 "ask for fewer --realizations or a smaller --boost")
+    targets = [out]
+    if args.split and args.realizations > 1:
+        suffix = "".join(out.suffixes)
+        stem = out.name[: -len(suffix)] if suffix else out.name
+        targets = [out.with_name(f"{stem}_{i:04d}{suffix}") for i in range(args.realizations)]
+    for target in targets:
+        if target.is_dir():
+            raise CLIError(f"--out {target} is a folder; give a file name ending in .fits or "
+                           ".csv")
+        if target.exists() and not args.overwrite:
+            raise CLIError(f"{target} exists; pass --overwrite to replace it (it is replaced "
+                           "only once the new file is complete)")
+    if not out.parent.is_dir():
+        raise CLIError(f"--out {out}: the folder {out.parent} does not exist")
     batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
                      num_realizations=args.realizations, mode=args.mode,
                      params=params(args.param) or None)
     written = []
-    if args.split and args.realizations > 1:
-        suffix = "".join(out.suffixes)
-        stem = out.name[: -len(suffix)] if suffix else out.name
-        for i in range(batch.num_realizations):
-            target = out.with_name(f"{stem}_{i:04d}{suffix}")
+    if len(targets) > 1:
+        for i, target in enumerate(targets):
             written.append(write_events(batch.event_list(i), target, overwrite=args.overwrite))
     else:
         lst = batch.event_list(0) if args.realizations == 1 else batch.to_event_list()

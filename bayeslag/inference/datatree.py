@@ -142,10 +142,22 @@ def _source_record(card: SourceCard) -> dict[str, Any]:
 
 
 def write_posterior(tree: Any, path: str | Path) -> Path:
-    """Write a DataTree to netCDF (h5netcdf engine)."""
+    """Write a DataTree to netCDF (h5netcdf engine), atomically (complete or not at all).
+
+    The file is built in memory and then written through
+    :func:`bayeslag._internal.jsonio.atomic_open`, so HDF5 never writes to the disk itself: a
+    full disk or a read-only folder is a plain ``OSError`` at the write, and ``path`` keeps its
+    old content (or stays absent).
+    """
+    import io
+
+    from bayeslag._internal.jsonio import atomic_open
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tree.to_netcdf(path, engine="h5netcdf")
+    buf = io.BytesIO()
+    tree.to_netcdf(buf, engine="h5netcdf")
+    with atomic_open(path, "wb") as fh:
+        fh.write(buf.getbuffer())
     return path
 
 

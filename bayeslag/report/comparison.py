@@ -17,6 +17,7 @@ from typing import Any
 
 from bayeslag._internal.jsonio import (
     atomic_open,
+    atomic_path,
     atomic_write_text,
     to_plain,
     write_provenance,
@@ -138,7 +139,8 @@ def _plots(result: Comparison, out: Path) -> dict[str, str]:
     ax.set_title("Bayes factors (dashed: |ln B| = 1, 3, 5)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "log_bayes_factors.png", dpi=120)
+    with atomic_path(out / "log_bayes_factors.png") as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     images["ln B of the reference against each model"] = "log_bayes_factors.png"
     if result.posteriors:
@@ -150,7 +152,8 @@ def _plots(result: Comparison, out: Path) -> dict[str, str]:
         ax.set_title("Posterior of λ under each card")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / "lambda_posteriors.png", dpi=120)
+        with atomic_path(out / "lambda_posteriors.png") as tmp:
+            fig.savefig(tmp, dpi=120, format="png")
         plt.close(fig)
         images["posterior of λ under each card"] = "lambda_posteriors.png"
     return images

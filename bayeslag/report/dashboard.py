@@ -27,7 +27,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from bayeslag._internal.jsonio import atomic_write_text
+from bayeslag._internal.jsonio import atomic_path, atomic_write_text
 
 __all__ = ["plot_dashboard", "write_dashboard"]
 
@@ -82,7 +82,8 @@ def plot_dashboard(tree: Any, summary: Mapping[str, Any] | None = None) -> dict[
 def _save(pc: Any, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    pc.savefig(path, dpi=90)
+    with atomic_path(path) as tmp:
+        pc.savefig(tmp, dpi=90, format="png")
     fig = pc.get_viz("figure")
     fig = getattr(fig, "item", lambda: fig)() if not hasattr(fig, "savefig") else fig
     plt.close(fig)

@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from bayeslag._internal.jsonio import atomic_path
 from bayeslag.cards import PAPER_MODELS, load
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, kappa_star
 
@@ -34,7 +35,8 @@ def save_figure(fig: plt.Figure, path: str | Path) -> list[Path]:
     out = []
     for suffix in (".png", ".pdf"):
         target = path.with_suffix(suffix)
-        fig.savefig(target, dpi=150, bbox_inches="tight")
+        with atomic_path(target) as tmp:
+            fig.savefig(tmp, dpi=150, bbox_inches="tight", format=suffix[1:])
         out.append(target)
     plt.close(fig)
     return out

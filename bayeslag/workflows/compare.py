@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from bayeslag._internal.outputs import output_folder
 from bayeslag.compare import Comparison, compare_models
 from bayeslag.likelihood import EventData
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
@@ -21,7 +22,8 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
                 seed: int = 0, num_warmup: int = 1000, num_samples: int = 1000,
                 num_chains: int = 4, num_live: int = 500, per_source: bool = True,
                 progress: bool = False, cosmo: Cosmology = DEFAULT_COSMOLOGY,
-                command: Sequence[str] | None = None) -> tuple[Comparison, dict[str, Path]]:
+                command: Sequence[str] | None = None,
+                overwrite: bool = False) -> tuple[Comparison, dict[str, Path]]:
     """Compare cards on one data set and write the report into ``out_dir``.
 
     Parameters
@@ -37,16 +39,31 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
         As :func:`bayeslag.compare.compare_models`.
     command : sequence of str, optional
         The command line recorded in ``provenance.json``.
+    overwrite : bool
+        Replace ``out_dir`` when it holds another run's results (as a whole, at the end);
+        without it such a folder is refused before any evidence is computed.
 
     Returns
     -------
     (Comparison, dict of Path)
         The comparison and the files written.
     """
-    result = compare_models(events_sources, models, methods=methods, prior_file=prior_file,
-                            lambda_prior=lambda_prior, seed=seed, num_warmup=num_warmup,
-                            num_samples=num_samples, num_chains=num_chains, num_live=num_live,
-                            per_source=per_source, progress=progress, cosmo=cosmo)
-    paths = write_comparison_report(result, out_dir, command=command)
+    from bayeslag.workflows.fit import data_fingerprint
+
+    claim = {"models": list(models), "methods": list(methods),
+             "prior_file": None if prior_file is None else str(prior_file),
+             "lambda_prior": lambda_prior, "seed": seed, "num_warmup": num_warmup,
+             "num_samples": num_samples, "num_chains": num_chains, "num_live": num_live,
+             "per_source": per_source, "H0": cosmo.H0, "Om0": cosmo.Om0,
+             "data": data_fingerprint(events_sources)}
+    final = Path(out_dir)
+    with output_folder(out_dir, kind="compare", config=claim, overwrite=overwrite) as out:
+        result = compare_models(events_sources, models, methods=methods,
+                                prior_file=prior_file, lambda_prior=lambda_prior, seed=seed,
+                                num_warmup=num_warmup, num_samples=num_samples,
+                                num_chains=num_chains, num_live=num_live,
+                                per_source=per_source, progress=progress, cosmo=cosmo)
+        paths = write_comparison_report(result, out, command=command)
+    paths = {k: final / Path(v).relative_to(out) for k, v in paths.items()}
     return result, paths
 

@@ -13,6 +13,7 @@ from typing import Any
 
 from bayeslag._internal.config import require_x64
 from bayeslag._internal.jsonio import provenance, write_json, write_provenance
+from bayeslag._internal.outputs import output_folder
 from bayeslag.cards import DispersionCard, load
 from bayeslag.inference import sample, summarize, write_posterior
 from bayeslag.likelihood import EventData
@@ -22,7 +23,22 @@ from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_l
 from bayeslag.report.dashboard import write_dashboard
 from bayeslag.sources import SourceCard
 
-__all__ = ["merge_priors", "run_fit"]
+__all__ = ["data_fingerprint", "merge_priors", "run_fit"]
+
+
+def data_fingerprint(events_sources: Sequence[tuple[EventData, SourceCard]]) -> list[str]:
+    """A short hash per data set (card name, times, energies, mask): tells data sets apart."""
+    import hashlib
+
+    import numpy as np
+
+    out = []
+    for data, card in events_sources:
+        h = hashlib.sha256(card.name.encode())
+        for arr in (data.time, data.energy, data.mask):
+            h.update(np.ascontiguousarray(np.asarray(arr)).tobytes())
+        out.append(h.hexdigest()[:16])
+    return out
 
 
 def merge_priors(priors: PriorConfig, params: Mapping[str, float] | None) -> PriorConfig:
@@ -48,7 +64,7 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             params: Mapping[str, float] | None = None,
             cosmo: Cosmology = DEFAULT_COSMOLOGY, chain_method: str | None = None,
             pointwise: str = "auto", dashboard: bool = True,
-            command: Sequence[str] | None = None) -> dict[str, Any]:
+            command: Sequence[str] | None = None, overwrite: bool = False) -> dict[str, Any]:
     """Fit one card to one or several sources with NUTS and write the results.
 
     Writes into ``out_dir``: ``posterior.nc`` (the DataTree, :func:`sample`),
@@ -73,6 +89,10 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     progress : bool
         Progress bar on stderr.
     params : card parameter values held fixed (``--param NAME=VALUE``)
+    overwrite : bool
+        Replace ``out_dir`` when it holds another run's results (as a whole, once this run is
+        complete); without it such a folder is refused before sampling starts. A rerun of the
+        same configuration on the same data replaces its own results.
 
     Returns
     -------
@@ -80,8 +100,6 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
         The summary.
     """
     require_x64()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     card = load(model)
     priors = load_priors(prior_file) if prior_file else PriorConfig()
     priors = priors.with_lambda(parse_lambda_prior(lambda_prior) if lambda_prior else None)
@@ -97,17 +115,23 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
               "pointwise": pointwise, "priors": lag_model.priors.to_dict(),
               "accept_failed_diagnostics": accept_failed_diagnostics}
     record = provenance(list(command) if command is not None else None, config)
-    tree = sample(lag_model, data, rng_key=seed, num_warmup=num_warmup,
-                  num_samples=num_samples, num_chains=num_chains, chain_method=chain_method,
-                  progress=progress, pointwise=pointwise, attrs={"provenance": record})
-    summary = summarize(tree, extra={"seed": seed,
-                                     "accepted_failed_diagnostics":
-                                         bool(accept_failed_diagnostics),
-                                     "posterior_file": "posterior.nc"})
-    write_posterior(tree, out / "posterior.nc")
-    write_provenance(out / "provenance.json", record=record)
-    if dashboard:
-        files = write_dashboard(tree, summary, out)
-        summary["dashboard"] = {k: Path(v).name for k, v in files.items()}
-    write_json(out / "summary.json", summary)
+    # what makes the results: a rerun of it (even with another --accept-failed-diagnostics,
+    # which changes only the exit status) replaces its own folder; anything else is another run
+    claim = {**{k: v for k, v in config.items() if k != "accept_failed_diagnostics"},
+             "data": data_fingerprint(events_sources), "dashboard": dashboard}
+    with output_folder(out_dir, kind="fit", config=claim, overwrite=overwrite) as out:
+        tree = sample(lag_model, data, rng_key=seed, num_warmup=num_warmup,
+                      num_samples=num_samples, num_chains=num_chains,
+                      chain_method=chain_method, progress=progress, pointwise=pointwise,
+                      attrs={"provenance": record})
+        summary = summarize(tree, extra={"seed": seed,
+                                         "accepted_failed_diagnostics":
+                                             bool(accept_failed_diagnostics),
+                                         "posterior_file": "posterior.nc"})
+        write_posterior(tree, out / "posterior.nc")
+        write_provenance(out / "provenance.json", record=record)
+        if dashboard:
+            files = write_dashboard(tree, summary, out)
+            summary["dashboard"] = {k: Path(v).name for k, v in files.items()}
+        write_json(out / "summary.json", summary)
     return summary

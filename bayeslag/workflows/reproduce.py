@@ -37,6 +37,7 @@ from bayeslag._internal.jsonio import (
     to_plain,
     write_provenance,
 )
+from bayeslag._internal.outputs import output_folder
 from bayeslag.cards import PAPER_MODELS
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
 from bayeslag.report.figures import plot_kappa
@@ -59,13 +60,18 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
               injected_model: str = "JP", reference_model: str | None = None,
               injected_lambda: float | None = None,
               injected_statistics: Sequence[str] = ("boosted",),
-              command: Sequence[str] | None = None) -> dict[str, Any]:
+              command: Sequence[str] | None = None, overwrite: bool = False) -> dict[str, Any]:
     """Run the study and write the figures, tables and report into ``out_dir``.
+
+    ``out_dir`` is claimed for the run (:func:`bayeslag._internal.outputs.output_folder`): a
+    folder holding another configuration's results is refused unless ``overwrite`` (then it is
+    replaced as a whole at the end); the run works in ``.NAME.partial`` beside it until it is
+    complete, and rerunning the same command after a kill resumes there (or in ``out_dir``
+    itself when it holds this configuration's finished results).
 
     Returns a dict with ``checks``, ``files`` and ``timings``.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(out_dir)
     models = tuple(models or PAPER_MODELS)
     config = StudyConfig(realizations=realizations, statistics=tuple(statistics),
                          models=models, sources=tuple(sources or PAPER_SOURCES), seed=seed,
@@ -77,6 +83,19 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     # provenance of the code that runs (taken before the run: the revision at the start)
     record = provenance(list(command) if command is not None else None,
                         {**config.to_dict(), "hash": config.hash, "executor": executor})
+    with output_folder(final, kind="reproduce", config={"study": config.hash},
+                       overwrite=overwrite, resume=True) as out:
+        checks, files, timings, tables = _run(config, out, record, models, cosmo,
+                                              executor=executor, address=address,
+                                              n_workers=n_workers, progress=progress)
+    files = [str(final / Path(f).relative_to(out)) for f in files]
+    return {"checks": checks, "files": files, "timings": timings, "tables": tables}
+
+
+def _run(config: StudyConfig, out: Path, record: dict[str, Any], models: Sequence[str],
+         cosmo: Cosmology, *, executor: str, address: str | None, n_workers: int,
+         progress: bool) -> tuple[list[dict[str, Any]], list[str], dict[str, Any], Any]:
+    """The study, its tables, figures and report, written into ``out``."""
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
     run_study(config, out / "study", executor=executor, address=address,
@@ -111,6 +130,4 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     atomic_write_text(out / "report.md", md)
     atomic_write_text(out / "report.html", markdown_to_html(md, "bayeslag reproduce"))
     files += [str(out / "report.md"), str(out / "report.html"), str(out / "provenance.json")]
-    return {"checks": checks, "files": files, "timings": timings, "tables": tables}
-
-
+    return checks, files, timings, tables

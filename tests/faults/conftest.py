@@ -2,7 +2,8 @@
 
 Every case runs ``bayeslag.cli.main(argv)`` in this process (the ``cli`` fixture) or, where a
 process boundary is the point (kills, Ctrl-C, concurrency, native crashes), ``python -m
-bayeslag.cli`` in a subprocess (the ``proc`` fixture). A case then states what a careful user is owed:
+bayeslag.cli`` in a subprocess (the ``proc`` fixture). A case then states what a careful user
+is owed:
 
 * :meth:`Outcome.error` — the exit status, stderr one line that names the problem (one or more
   words it must contain) and no traceback;
@@ -19,6 +20,7 @@ controller, which sees every report).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -64,63 +66,81 @@ def proc(request):
     return run
 
 
-def _mount_tmpfs(where: Path, size_kib: int, readonly: bool) -> bool:
+def _mount_tmpfs(where: Path, size_kib: int) -> bool:
     """Mount a tmpfs of ``size_kib`` KiB at ``where`` (root only); False where not allowed."""
     where.mkdir(parents=True, exist_ok=True)
-    opts = f"size={size_kib}k" + (",ro" if readonly else "")
+    if os.environ.get("BAYESLAG_FAULTS_NO_MOUNT") == "1":
+        return False
     try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
-                           capture_output=True, timeout=20)
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs",
+                            str(where)], capture_output=True, timeout=20)
     except (OSError, subprocess.TimeoutExpired):
         return False
     return r.returncode == 0
 
 
-@pytest.fixture
-def disk(tmp_path, monkeypatch):
-    """``disk(size_kib=64, readonly=False, seed=None)``: a folder on a small filesystem.
+class Disk:
+    """A folder on a small filesystem that a case fills up or makes read-only.
 
-    Where the machine allows it (root, ``mount``), a real tmpfs of that size (read-only if
-    asked; ``seed`` is a folder whose files are copied in first, through a writable mount
-    that is then remounted read-only). Elsewhere a plain folder, and every ``os.fsync`` in
-    this process fails with ENOSPC (or EROFS), which is where a full disk makes a flushed,
-    fsynced write fail. Returns ``(path, mode)`` with ``mode`` "tmpfs" or "injected".
+    Where the machine allows it (root and ``mount``), a real tmpfs: :meth:`fill` writes a
+    filler file that leaves ``leave_kib`` free, :meth:`readonly` remounts it read-only. Elsewhere
+    (``mode == "injected"``) a plain folder, and from :meth:`fill`/:meth:`readonly` on every
+    ``os.fsync`` of this process fails with ENOSPC/EROFS — where a flushed, fsynced write meets
+    a full disk — so in-process cases still run (subprocess cases skip).
     """
-    import errno
-    import shutil
 
-    mounted: list[Path] = []
+    def __init__(self, path: Path, mode: str, monkeypatch) -> None:
+        self.path, self.mode, self._mp = path, mode, monkeypatch
 
-    def make(size_kib: int = 64, readonly: bool = False,
-             seed: Path | None = None) -> tuple[Path, str]:
-        where = tmp_path / f"fs{len(mounted)}"
-        if os.environ.get("BAYESLAG_FAULTS_NO_MOUNT") != "1" and _mount_tmpfs(
-                where, max(size_kib, 4 if seed is None else 4096), False):
-            mounted.append(where)
-            if seed is not None:
-                for p in Path(seed).iterdir():
-                    if p.is_file():
-                        shutil.copy2(p, where / p.name)
-            if readonly:
-                subprocess.run(["mount", "-o", "remount,ro", str(where)], check=True)
-            elif seed is not None and size_kib < 4096:  # fill the rest: leave size_kib free
-                fill = where / ".fill"
-                free = shutil.disk_usage(where).free - size_kib * 1024
-                if free > 0:
-                    fill.write_bytes(b"\0" * free)
-            return where, "tmpfs"
-        where.mkdir(parents=True, exist_ok=True)
-        if seed is not None:
-            for p in Path(seed).iterdir():
-                if p.is_file():
-                    shutil.copy2(p, where / p.name)
-        code = errno.EROFS if readonly else errno.ENOSPC
-
+    def _inject(self, code: int) -> None:
         def fail(fd):
             raise OSError(code, os.strerror(code))
 
-        monkeypatch.setattr(os, "fsync", fail)
-        return where, "injected"
+        self._mp.setattr(os, "fsync", fail)
+
+    def fill(self, leave_kib: int = 0) -> Disk:
+        """Use up the free space but ``leave_kib`` KiB."""
+        import errno
+        import shutil
+
+        if self.mode == "tmpfs":
+            free = shutil.disk_usage(self.path).free - leave_kib * 1024
+            if free > 0:
+                with open(self.path / ".fill", "wb") as fh:
+                    with contextlib.suppress(OSError):
+                        fh.write(b"\0" * free)
+        else:
+            self._inject(errno.ENOSPC)
+        return self
+
+    def readonly(self) -> Disk:
+        """Make the filesystem read-only."""
+        import errno
+
+        if self.mode == "tmpfs":
+            subprocess.run(["mount", "-o", "remount,ro", str(self.path)], check=True)
+        else:
+            self._inject(errno.EROFS)
+        return self
+
+    def files(self) -> dict[str, str]:
+        """The snapshot of the folder without the filler file."""
+        from faultkit import snapshot
+
+        return {k: v for k, v in snapshot(self.path).items() if k != ".fill"}
+
+
+@pytest.fixture
+def disk(tmp_path, monkeypatch):
+    """``disk(size_kib=4096)``: a :class:`Disk` (a small tmpfs where the machine allows it)."""
+    mounted: list[Path] = []
+
+    def make(size_kib: int = 4096) -> Disk:
+        where = tmp_path / f"fs{len(mounted)}"
+        if _mount_tmpfs(where, size_kib):
+            mounted.append(where)
+            return Disk(where, "tmpfs", monkeypatch)
+        return Disk(where, "injected", monkeypatch)
 
     yield make
     for where in mounted:
