@@ -47,6 +47,14 @@ class Outcome:
         assert self.status == 0, self._show()
         return self
 
+    def killed(self) -> Outcome:
+        """Assert the process died of SIGKILL (nothing to print; the case checks the files)."""
+        import signal
+
+        self._record("correct")
+        assert self.status == -signal.SIGKILL, self._show()
+        return self
+
     def _show(self) -> str:
         return (f"$ bayeslag {' '.join(self.argv)}\nexit {self.status}\n--- stdout\n"
                 f"{self.stdout[-3000:]}\n--- stderr\n{self.stderr[-3000:]}")
