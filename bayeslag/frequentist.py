@@ -175,7 +175,8 @@ class LagLimits:
 
 
 def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str],
-                   num_events: int, kappas: Sequence[float], H0: float) -> LagLimits:
+                   num_events: int, kappas: Sequence[float], H0: float,
+                   inner: tuple[float, float] | None = None) -> LagLimits:
     lam_min = _finite_or_none(res.x_min)
     low = _finite_or_none(res.x_low)
     high = _finite_or_none(res.x_high)
@@ -200,7 +201,16 @@ def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str
                      + ": λ > 0 there advances high-energy photons; limits were swapped from μ")
     edge = bool(res.at_edge)
     if edge:
-        notes.append("the minimum lies at the edge of the scanned range: widen it")
+        notes.append("WARNING: the minimum lies at the edge of the scanned range: the result "
+                     "is not a measurement; widen the scan (or check the card's κ_* and the "
+                     "source's window)")
+    if inner is not None:
+        lo, hi = min(inner), max(inner)
+        for label, value in (("λ_lim,low", low), ("λ_lim,high", high)):
+            if value is not None and not lo <= value <= hi:
+                notes.append(f"WARNING: {label} = {value:.6g} lies in the outermost cell of the "
+                             f"scanned range (inner edges {lo:.6g}, {hi:.6g}): the limit may be "
+                             "set by the scan, not by the data")
     return LagLimits(
         model=card.name, order=card.order, sources=tuple(names), num_events=int(num_events),
         kappa_star=tuple(float(k) for k in kappas), H0=float(H0),
@@ -240,15 +250,17 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     datas = [d for d, _ in datasets]
     num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
     if len(datasets) == 1:
+        if kappas[0] == 0.0:
+            raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
         grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
         res_mu = _source_profile_jit(datas[0], models[0], card.order, grid)
         res = lambda_result(res_mu, kappas[0])
-        if kappas[0] == 0.0:
-            raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
+        inner = (float(grid[1]) / kappas[0], float(grid[-2]) / kappas[0])
     else:
         grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
         res = _combined_profile_jit(datas, models, kappas, card.order, grid)
-    return _limits_record(res, card, names, num_events, kappas, cosmo.H0)
+        inner = (float(grid[1]), float(grid[-2]))
+    return _limits_record(res, card, names, num_events, kappas, cosmo.H0, inner)
 
 
 # ----------------------------------------------------------------------------------------------
