@@ -26,7 +26,9 @@ Formats read by :func:`read_events`:
 
 Bad input raises :class:`EventListError` naming the file, the column and what is wrong; nothing
 is dropped unless asked (``on_bad='drop'``), and every drop or selection is counted in
-``meta.notes``.
+``meta.notes``. Files are written atomically (a complete file or none) and damaged files are
+refused: a CSV states its row count (``# num_rows: N``), so a truncated or edited copy is an
+error, as are a cut gzip stream and a FITS file shorter than its headers promise.
 
 Energy-unit sanity check (:class:`EnergyUnitWarning`): the median energy of a list is expected
 between ``1e-5`` TeV (10 MeV, below the 20 MeV lower end of the Fermi-LAT band) and ``1e3`` TeV

@@ -186,6 +186,9 @@ def _realization_column(value: Any, length: int) -> np.ndarray:
         if not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr)):
             raise EventListError("expected integer realisation indices, got non-integer values",
                                  column="realization")
+        if arr.size and float(np.max(np.abs(arr))) >= 2.0**63:  # would not fit int64
+            raise EventListError("realisation indices beyond the 64-bit integer range",
+                                 column="realization")
     elif arr.dtype.kind not in "iu":
         raise EventListError(f"expected integers, got dtype {arr.dtype}", column="realization")
     out = arr.astype(np.int64, copy=False)

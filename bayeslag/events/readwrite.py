@@ -47,19 +47,40 @@ def _detect_format(path: Path, fmt: str | None) -> str:
         return "fits"
     if name.endswith(_CSV_EXTENSIONS):
         return "csv"
+    import zlib  # only for its error type (gzip raises it for corrupt deflate data)
+
     with open(path, "rb") as fh:
         head = fh.read(80)
     if head[:2] == b"\x1f\x8b":
-        with gzip.open(path, "rb") as fh:
-            head = fh.read(80)
+        try:
+            with gzip.open(path, "rb") as fh:
+                head = fh.read(80)
+        except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+            raise EventListError(f"truncated or corrupt gzip file ({exc})", path=path) from None
     if head.startswith(b"SIMPLE  ="):
         return "fits"
     try:
         head.decode("utf-8")
-    except UnicodeDecodeError:
-        raise EventListError("cannot tell the format (not FITS, not text); pass format=",
-                             path=path) from None
+    except UnicodeDecodeError as exc:
+        # a character cut by the 80-byte window is still text
+        if not (exc.reason == "unexpected end of data" and exc.end == len(head)):
+            raise EventListError(
+                "cannot tell the format: the name has no known extension (.fits, .fits.gz, "
+                ".csv, .tsv, .txt, .csv.gz) and the content is neither FITS nor UTF-8 text; "
+                "rename it, or pass format= to read_events", path=path) from None
     return "csv"
+
+
+def _check_file(p: Path) -> None:
+    """A missing path is FileNotFoundError; a directory or other non-file an EventListError."""
+    if p.is_file():
+        return
+    if p.is_dir():
+        raise EventListError("is a directory, not an event file", path=p)
+    if p.exists():
+        raise EventListError("not a regular file (a device, pipe or socket?); give an event "
+                             "file", path=p)
+    raise FileNotFoundError(f"event file not found: {p}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -92,10 +113,20 @@ def read_events(path: str | os.PathLike[str], *, format: str | None = None,
     EventList
         ``time`` in s relative to the file's reference (``TIME`` as stored: for DL3/FT1, s
         since MJDREF), ``energy`` in TeV; ``meta.origin`` is the path.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    EventListError
+        Anything wrong with the file, in one message naming it: a directory or other non-file,
+        an empty, truncated or corrupt file (a CSV whose ``# num_rows`` differs from its rows
+        or whose last line is cut, a cut gzip stream, a FITS file shorter than its headers),
+        an unknown format, bad units, columns or values (see :mod:`bayeslag.events.csvio`
+        and :mod:`bayeslag.events.fits`).
     """
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"event file not found: {p}")
+    _check_file(p)
     if _detect_format(p, format) == "fits":
         events, _ = read_fits(p, hdu=hdu, time_unit=time_unit, energy_unit=energy_unit)
     else:
@@ -136,8 +167,7 @@ def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
         raise EventListError("no DL3 runs given")
     runs = []
     for p in path_list:
-        if not p.is_file():
-            raise FileNotFoundError(f"event file not found: {p}")
+        _check_file(p)
         events, header = read_fits(p)
         events = validate(events, on_bad=on_bad)
         tstart = header_float(header, "TSTART", p)
@@ -222,8 +252,20 @@ def write_events(events: EventList, path: str | os.PathLike[str], overwrite: boo
     REALIZATION (``K``), RA/DEC [deg] (``D``); header MJDREFI/MJDREFF, TIMESYS, TIMEUNIT,
     TIMEZERO (= ``meta.timeref_s``), OBJECT, INSTRUME, RA_OBJ, DEC_OBJ, OBS_ID,
     HDUCLAS1 = 'EVENTS'; the notes as HISTORY cards. CSV: ``# key: value`` metadata lines,
-    a header ``time [s],energy [TeV],...`` and ``%.17g`` values. Both round-trip float64
+    a header ``time [s],energy [TeV],...`` and ``%.17g`` values; the ``# num_rows: N`` line
+    lets :func:`read_events` refuse a truncated or edited copy. Both round-trip float64
     exactly through :func:`read_events`. The data are written as given (no validation).
+
+    The file is written atomically: into a temporary file beside ``path``, flushed and
+    renamed onto ``path`` only when complete, so an existing file is never touched until its
+    replacement is whole, and a failure (a full disk, an error) leaves no partial file.
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` exists and ``overwrite`` is False.
+    EventListError
+        The format cannot be told from the extension (and ``format`` is not given).
 
     Returns
     -------

@@ -9,6 +9,7 @@ applied as a division, so that the result is correctly rounded).
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -36,16 +37,24 @@ def parse_unit(text: str | u.UnitBase, *, path: Any, column: str, kind: str) -> 
                 try:
                     unit = u.Unit(s, format=fmt, parse_strict="raise")
                     break
-                except (ValueError, TypeError):
+                except (ValueError, TypeError, KeyError, ArithmeticError, RecursionError):
                     continue
         if unit is None:
-            raise EventListError(f"unknown unit {s!r}", path=path, column=column)
+            shown = s if len(s) <= 40 else s[:39] + "…"
+            raise EventListError(f"unknown unit {shown!r}", path=path, column=column)
+    if not isinstance(unit, u.UnitBase):  # dex(TeV), mag, ...: values are not proportional
+        raise EventListError(f"unit {unit.to_string()!r} is logarithmic; give the column in a "
+                             "linear unit", path=path, column=column)
     targets = {"time": u.s, "energy": u.TeV, "angle": u.deg,
                "dimensionless": u.dimensionless_unscaled}
     if not unit.is_equivalent(targets[kind]):
         what = "dimensionless" if kind == "dimensionless" else f"a unit of {kind}"
         raise EventListError(f"unit {unit.to_string()!r} is not {what}", path=path,
                              column=column)
+    factor = float(unit.to(targets[kind]))
+    if not (math.isfinite(factor) and factor > 0):  # '1e400 TeV', '-1 TeV'
+        raise EventListError(f"unit {unit.to_string()!r} has a scale that is not a positive "
+                             "finite number", path=path, column=column)
     return unit
 
 
@@ -74,6 +83,8 @@ def convert(values: np.ndarray, unit: u.UnitBase, target: u.UnitBase) -> np.ndar
     if unit == target:
         return values
     inverse = float(target.to(unit))
-    if inverse > 1 and inverse.is_integer():
-        return values / inverse
-    return values * float(unit.to(target))
+    # values beyond float64 become ±inf, which validation reports (no overflow warning here)
+    with np.errstate(over="ignore", under="ignore"):
+        if inverse > 1 and inverse.is_integer():
+            return values / inverse
+        return values * float(unit.to(target))

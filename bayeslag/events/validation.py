@@ -160,7 +160,8 @@ def validate(events: EventList, *, t_window: tuple[Any, Any] | None = None,
                                      path=where)
 
     energies = out.energy if out.mask is None else out.energy[out.mask]
-    median = float(np.median(energies))
+    with np.errstate(over="ignore"):  # two middle values near the float64 maximum
+        median = float(np.median(energies))
     if median > ENERGY_WARN_HIGH_TEV:
         warnings.warn(
             f"{where or 'event list'}: median energy {median:.3g} TeV is above "
