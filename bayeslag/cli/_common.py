@@ -21,6 +21,7 @@ __all__ = [
     "card_for_order",
     "check_counts",
     "check_memory",
+    "cli_message",
     "cosmology",
     "csv_list",
     "event_source_pairs",
@@ -247,18 +248,39 @@ def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None
                    help="realisation to analyse in a multi-realisation simulator file")
     p.add_argument("--on-outside", choices=("raise", "drop"), default="raise",
                    help="events outside the source window: error (default) or drop, counted")
+    p.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
+                   help="rows with NaN/inf times or non-positive energies: error (default) or "
+                   "drop, counted")
     p.add_argument("--time-unit", default=None,
                    help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")
 
 
+#: Python-argument hints in library messages and the CLI flags that do the same.
+_FLAG_HINTS = (("pass on_bad='drop' to drop them", "pass --on-bad drop to drop them"),
+               ("on_outside='drop'", "--on-outside drop"),
+               ("pass overwrite=True to replace it", "pass --overwrite to replace it"),
+               ("rename it, or pass format= to read_events", "rename it (.fits or .csv)"))
+
+
+def cli_message(text: str) -> str:
+    """A library message with its Python-argument hints replaced by the CLI flags."""
+    for old, new in _FLAG_HINTS:
+        text = text.replace(old, new)
+    return text
+
+
 def read_event_file(path: str, args: argparse.Namespace) -> Any:
     """Read an event file with the ``--time-unit``/``--energy-unit`` options."""
     from bayeslag.events import read_events
 
-    return read_events(path, time_unit=getattr(args, "time_unit", None),
-                       energy_unit=getattr(args, "energy_unit", None))
+    try:
+        return read_events(path, time_unit=getattr(args, "time_unit", None),
+                           energy_unit=getattr(args, "energy_unit", None),
+                           on_bad=getattr(args, "on_bad", "raise"))
+    except ValueError as exc:
+        raise CLIError(cli_message(str(exc))) from None
 
 
 def event_source_pairs(args: argparse.Namespace) -> list[tuple[Any, Any]]:
@@ -286,8 +308,7 @@ def event_source_pairs(args: argparse.Namespace) -> list[tuple[Any, Any]]:
         try:
             data = event_data(lst, card, on_outside=args.on_outside)
         except ValueError as exc:
-            text = str(exc).replace("on_outside='drop'", "--on-outside drop")
-            raise CLIError(f"{path}: {text}") from None
+            raise CLIError(f"{path}: {cli_message(str(exc))}") from None
         pairs.append((data, card))
     return pairs
 

@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--t-stop", type=finite_float, default=None, help="time window stop [s]")
     p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
     p.add_argument("--bin-width", type=finite_float, default=300.0, help="light-curve bin [s]")
+    p.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
+                   help="rows with NaN/inf times or non-positive energies: error (default) or "
+                   "drop, counted")
     p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")

@@ -7,6 +7,7 @@ import contextlib
 import errno
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -22,7 +23,7 @@ from bayeslag.cli import (
     simulate,
     sources,
 )
-from bayeslag.cli._common import CLIError
+from bayeslag.cli._common import CLIError, cli_message
 
 __all__ = ["COMMANDS", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OS", "EXIT_USAGE",
            "build_parser", "main"]
@@ -86,7 +87,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return args.run_command(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning(args.command)
+            return args.run_command(args)
     except BaseException as exc:  # every failure becomes one line
         if isinstance(exc, SystemExit | GeneratorExit):
             raise
@@ -126,7 +129,7 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
         return EXIT_USAGE, "error: input nested too deeply to read"
     if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)) or getattr(
             exc, "user_error", False):
-        return EXIT_USAGE, f"error: {_one_line(str(exc))}"
+        return EXIT_USAGE, f"error: {_one_line(cli_message(str(exc)))}"
     if isinstance(exc, KeyError):
         return EXIT_USAGE, f"error: {_one_line(str(exc.args[0] if exc.args else exc))}"
     if type(exc).__name__ == "XlaRuntimeError" and "RESOURCE_EXHAUSTED" in str(exc):
@@ -134,6 +137,16 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
     return EXIT_INTERNAL, (f"internal error: {type(exc).__name__}: {_one_line(str(exc))} "
                            "(a bug; rerun with BAYESLAG_DEBUG=1 for the traceback and "
                            "report it)")
+
+
+def _one_line_warning(command: str):
+    """A ``warnings.showwarning`` that prints ``bayeslag COMMAND: warning: TEXT`` (one line)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"bayeslag {command}: warning: {_one_line(str(message))} "
+              f"[{category.__name__}]", file=file or sys.stderr)
+
+    return show
 
 
 def _os_text(exc: OSError) -> str:

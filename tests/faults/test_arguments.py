@@ -38,7 +38,10 @@ def files(tmp_path_factory):
     only2 = write_events(batch.event_list(2), folder / "only2.csv")
     outside = folder / "outside.csv"  # no source line; one photon 10^6 s after the trigger
     outside.write_text("time [s],energy [TeV]\n0.5,0.01\n1000000,0.02\n")
-    return {"one": one, "gap": gap, "only2": only2, "outside": outside, "folder": folder}
+    bad = folder / "bad.csv"  # one NaN energy among good rows
+    bad.write_text("time [s],energy [TeV]\n0.6,0.01\n0.7,nan\n0.8,0.02\n")
+    return {"one": one, "gap": gap, "only2": only2, "outside": outside, "bad": bad,
+            "folder": folder}
 
 
 def _limits(path, *extra):
@@ -142,6 +145,10 @@ CASES = [
      ["--realization 9"]),
     ("limits-realization-single", lambda f, t: _limits(f["one"], "--realization", "0"),
      ["--realization", "no realization column"]),
+    ("limits-nan-energy", lambda f, t: _limits(f["bad"]), ["bad.csv", "--on-bad drop"]),
+    ("limits-on-bad-choice", lambda f, t: _limits(f["bad"], "--on-bad", "ignore"),
+     ["--on-bad"]),
+    ("events-nan-energy", lambda f, t: ["events", str(f["bad"])], ["--on-bad drop"]),
     ("limits-time-unit", lambda f, t: _limits(f["one"], "--time-unit", "parsec"),
      ["not a unit of time"]),
     ("limits-energy-unit", lambda f, t: _limits(f["one"], "--energy-unit", "kg"), ["kg"]),
@@ -227,3 +234,10 @@ def test_help_is_clean(cli):
         name = module.__name__.rsplit(".", 1)[-1]
         out = cli(name, "--help").ok()
         assert f"bayeslag {name}" in out.stdout
+
+
+def test_on_bad_drop_counts_the_dropped_rows(files, cli):
+    """``--on-bad drop``: the NaN row is dropped and counted; the other two are analysed."""
+    doc = json.loads(cli("events", str(files["bad"]), "--on-bad", "drop", "--json").ok().stdout)
+    assert doc["num_events"] == 2
+    assert any("dropped" in n or "drop" in n for n in doc["notes"]), doc["notes"]
