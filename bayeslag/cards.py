@@ -9,6 +9,22 @@ list of terms; each term adds ``coefficient × (1+z)^p × HI(z)^q`` to the coeff
 (PHYSICS.md). A coefficient is a number or a linear combination of the card's named parameters
 (plus an optional constant), e.g. ``coefficient = { eta2 = 2.0, eta3 = 4.0 }``.
 
+Bounds (checked when a card is read; a violation is a :class:`CardError` naming the file and
+the key):
+
+* ``order`` I in [1, 4] (:data:`ORDER_RANGE`): the paper's models are I = 1 and 2; up to I = 4
+  E^I, Λ^I and λ = 1/(H0 Λ^I) stay inside float64 for every energy a source card allows;
+* at most 1000 ``[[terms]]`` (:data:`MAX_TERMS`) and 100 ``[parameters]``
+  (:data:`MAX_PARAMETERS`): the built-in cards have at most 5 terms and 3 parameters;
+* ``m`` and ``p`` in [-10, 10], ``q`` in [0, 10] (:data:`POWER_RANGE`, :data:`HI_POWER_RANGE`):
+  the paper's models use m in [-3, 1] and q ≤ 4; with these bounds (1+z)^(m+p) HI^q stays
+  below 1e46 for z ≤ 20, so κ_* of any card is a finite number;
+* every coefficient, factor and parameter default within ±1e6 (:data:`COEFFICIENT_MAX`): the
+  B_m of the published models are O(1) numbers; 1e6 leaves six orders of magnitude.
+
+Where a card meets a source, :func:`bayeslag.physics.check_kappa` checks κ_* itself at the
+redshifts used.
+
 Example card::
 
     name = "JP"
@@ -37,6 +53,7 @@ from bayeslag._internal.toml import (
     CardError,
     as_float,
     check_keys,
+    check_range,
     get_int,
     get_references,
     get_str,
@@ -44,7 +61,13 @@ from bayeslag._internal.toml import (
 )
 
 __all__ = [
+    "COEFFICIENT_MAX",
+    "HI_POWER_RANGE",
+    "MAX_PARAMETERS",
+    "MAX_TERMS",
+    "ORDER_RANGE",
     "PAPER_MODELS",
+    "POWER_RANGE",
     "CardError",
     "DispersionCard",
     "Term",
@@ -60,6 +83,19 @@ PAPER_MODELS = ("JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2")
 _IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _CONST_KEY = "const"
+
+#: Allowed orders I of the MDR (inclusive): I = 1, 2 in the paper; E^I and Λ^I stay finite to 4.
+ORDER_RANGE = (1, 4)
+#: Most ``[[terms]]`` a card may have (the built-in cards have at most 5).
+MAX_TERMS = 1000
+#: Most ``[parameters]`` a card may have (the built-in cards have at most 3).
+MAX_PARAMETERS = 100
+#: Allowed m (index of B_m) and p (power of 1+z inside B_m), inclusive.
+POWER_RANGE = (-10, 10)
+#: Allowed q (power of HI(z)), inclusive.
+HI_POWER_RANGE = (0, 10)
+#: Largest |coefficient|, |factor| and |parameter default| of a card.
+COEFFICIENT_MAX = 1e6
 
 _TOP_KEYS = {"name", "title", "order", "references", "description", "parameters", "terms",
              "aliases", "paper_label"}
@@ -130,6 +166,23 @@ class DispersionCard:
     def exponents(self) -> tuple[tuple[int, int], ...]:
         """Static structure of the integrand: (power of 1+z, power of HI) for each term."""
         return tuple((t.power, t.q) for t in self.terms)
+
+    def reduced(self) -> tuple[tuple[tuple[int, int], ...], np.ndarray]:
+        """The distinct integrand structures and the coefficient matrix summed over them.
+
+        Terms with the same (power of 1+z, power of HI) share one integral, so κ_* costs one
+        quadrature per distinct pair (at most 21 × 11 of them within the card bounds) however
+        many terms a card has.
+
+        Returns
+        -------
+        exponents : tuple of (int, int)
+            The distinct pairs of :attr:`exponents`, in the order they first appear.
+        matrix : array (len(exponents), 1 + num_parameters)
+            Rows of :meth:`coefficient_matrix` summed per pair (the same matrix when every
+            pair is distinct, as in all built-in cards).
+        """
+        return _reduced(self)
 
     @property
     def needs_hi(self) -> bool:
@@ -202,6 +255,22 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
+@functools.lru_cache(maxsize=256)
+def _reduced(card: DispersionCard) -> tuple[tuple[tuple[int, int], ...], np.ndarray]:
+    full = card.coefficient_matrix()
+    exps = card.exponents
+    position: dict[tuple[int, int], int] = {}
+    for e in exps:
+        position.setdefault(e, len(position))
+    if len(position) == len(exps):
+        matrix = full
+    else:
+        matrix = np.zeros((len(position), full.shape[1]))
+        np.add.at(matrix, np.asarray([position[e] for e in exps]), full)
+    matrix.setflags(write=False)
+    return tuple(position), matrix
+
+
 def _replace(card: DispersionCard, **changes: Any) -> DispersionCard:
     from dataclasses import replace
 
@@ -210,6 +279,11 @@ def _replace(card: DispersionCard, **changes: Any) -> DispersionCard:
 
 # ----------------------------------------------------------------------------------------------
 # parsing
+
+
+def _coefficient_number(path: Path, value: Any, key: str) -> float:
+    return check_range(path, key, as_float(path, value, key), -COEFFICIENT_MAX, COEFFICIENT_MAX,
+                       "coefficients of B_m are O(1) numbers in every published model")
 
 
 def _parse_coefficient(path: Path, value: Any, key: str, parameters: tuple[str, ...]
@@ -221,7 +295,7 @@ def _parse_coefficient(path: Path, value: Any, key: str, parameters: tuple[str, 
             raise CardError(path, key, "empty coefficient table; give a number or "
                             "{ parameter = factor, ... }")
         for pname, factor in value.items():
-            f = as_float(path, factor, f"{key}.{pname}")
+            f = _coefficient_number(path, factor, f"{key}.{pname}")
             if pname == _CONST_KEY:
                 constant += f
             elif pname in parameters:
@@ -232,7 +306,17 @@ def _parse_coefficient(path: Path, value: Any, key: str, parameters: tuple[str, 
                                 f"[parameters] are: {', '.join(parameters) or '(none)'} "
                                 f"(and '{_CONST_KEY}' for a constant part)")
         return constant, tuple(linear)
-    return as_float(path, value, key), ()
+    return _coefficient_number(path, value, key), ()
+
+
+def _get_bounded_int(path: Path, table: dict[str, Any], key: str, where: str,
+                     bounds: tuple[int, int], what: str, default: int | None = None) -> int:
+    value = get_int(path, table, key, where, default=default)
+    lo, hi = bounds
+    if not lo <= value <= hi:
+        raise CardError(path, f"{where}{key}", f"expected {key if key != 'order' else 'order I'} "
+                        f">= {lo} and <= {hi} ({what}), got {value}")
+    return value
 
 
 def _parse_dispersion(path: Path, data: dict[str, Any]) -> DispersionCard:
@@ -241,14 +325,16 @@ def _parse_dispersion(path: Path, data: dict[str, Any]) -> DispersionCard:
     if not _CARD_NAME.match(name):
         raise CardError(path, "name", f"card name {name!r} must start with a letter and "
                         "contain only letters, digits, '_', '-' and '.'")
-    order = get_int(path, data, "order")
-    if order < 1:
-        raise CardError(path, "order", f"expected an integer order I >= 1, got {order}")
+    order = _get_bounded_int(path, data, "order", "", ORDER_RANGE,
+                             "an integer; the paper's models have I = 1 or 2")
 
     raw_params = data.get("parameters", {})
     if not isinstance(raw_params, dict):
         raise CardError(path, "parameters",
                         "expected a table of parameter names and default values")
+    if len(raw_params) > MAX_PARAMETERS:
+        raise CardError(path, "parameters", f"{len(raw_params)} parameters is more than the "
+                        f"{MAX_PARAMETERS} allowed")
     params: list[str] = []
     defaults: list[float] = []
     for pname, default in raw_params.items():
@@ -256,23 +342,26 @@ def _parse_dispersion(path: Path, data: dict[str, Any]) -> DispersionCard:
             raise CardError(path, f"parameters.{pname}",
                             f"parameter names must be identifiers other than '{_CONST_KEY}'")
         params.append(pname)
-        defaults.append(as_float(path, default, f"parameters.{pname}"))
+        defaults.append(_coefficient_number(path, default, f"parameters.{pname}"))
     parameters = tuple(params)
 
     raw_terms = data["terms"]
     if not isinstance(raw_terms, list) or not raw_terms:
         raise CardError(path, "terms", "expected a non-empty array of tables [[terms]]")
+    if len(raw_terms) > MAX_TERMS:
+        raise CardError(path, "terms", f"{len(raw_terms)} [[terms]] is more than the "
+                        f"{MAX_TERMS} allowed (the built-in cards have at most 5)")
     terms = []
     for i, raw in enumerate(raw_terms):
         where = f"terms[{i}]."
         if not isinstance(raw, dict):
             raise CardError(path, f"terms[{i}]", "expected a table with keys m, p, q, coefficient")
         check_keys(path, raw, where, _TERM_KEYS, {"m", "coefficient"})
-        m = get_int(path, raw, "m", where)
-        p = get_int(path, raw, "p", where, default=0)
-        q = get_int(path, raw, "q", where, default=0)
-        if q < 0:
-            raise CardError(path, f"{where}q", f"expected a power q >= 0 of HI(z), got {q}")
+        m = _get_bounded_int(path, raw, "m", where, POWER_RANGE, "the index of B_m")
+        p = _get_bounded_int(path, raw, "p", where, POWER_RANGE, "the power of 1+z in B_m",
+                             default=0)
+        q = _get_bounded_int(path, raw, "q", where, HI_POWER_RANGE, "the power of HI(z)",
+                             default=0)
         constant, linear = _parse_coefficient(path, raw["coefficient"], f"{where}coefficient",
                                               parameters)
         if "note" in raw:

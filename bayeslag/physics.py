@@ -8,7 +8,16 @@ Integrals use fixed-order Gauss–Legendre quadrature on [0, z]. The integrands 
 the real axis; the nearest singularity of 1/E(z) for the default cosmology is at
 z ≈ −0.35 ± 1.12i, so a 64-node rule converges to round-off for 0 ≤ z ≲ 20 (tested against
 scipy's adaptive quadrature to 1e-12 relative). The nested integral I(z) inside HI(z) terms is
-the same rule applied at each outer node.
+the same rule applied at each outer node. Terms of a card that share an integrand structure share
+one integral (:meth:`~bayeslag.cards.DispersionCard.reduced`), so the cost of κ_* grows with
+the number of distinct (power of 1+z, power of HI) pairs, not with the number of terms.
+
+Validation. :func:`check_kappa` evaluates κ_* of a card in plain numpy (nothing is compiled)
+at the redshifts where a card meets a source and refuses, with a :class:`CardError` naming the
+card file and its dominant term, values that are not finite or exceed :data:`KAPPA_MAX` in
+magnitude, redshifts outside [0, :data:`Z_MAX`], and (``nonzero=True``, for analyses that
+divide by κ_*) |κ_*| < :data:`KAPPA_MIN`. :func:`kappa_star` and :func:`kappa_basis` call it
+themselves whenever their inputs are concrete (not traced by ``jax.jit``/``grad``/``vmap``).
 """
 
 from __future__ import annotations
@@ -21,13 +30,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayeslag._internal.config import require_x64
+from bayeslag._internal.toml import CardError
 from bayeslag.cards import DispersionCard
 
 __all__ = [
     "DEFAULT_COSMOLOGY",
+    "KAPPA_MAX",
+    "KAPPA_MIN",
     "MPC_KM",
     "PLANCK_ENERGY_GEV",
+    "Z_MAX",
     "Cosmology",
+    "check_kappa",
     "comoving_integral",
     "delay",
     "efunc",
@@ -47,6 +61,19 @@ PLANCK_ENERGY_GEV = 1.22089e19
 _TEV_PER_GEV = 1e-3
 
 DEFAULT_NUM_NODES = 64
+
+#: Largest redshift of a source (and of :func:`check_kappa`): the 64-node rule is validated to
+#: z ≈ 20 (module docstring), well beyond the farthest γ-ray source known (a GRB at z ≈ 9.4).
+Z_MAX = 20.0
+#: Largest |κ_*| accepted where a card meets a source. The built-in cards reach |κ_*| ≈ 5e3
+#: (DSR2 at z = 20); 1e8 leaves four orders of magnitude for other cards and parameter values,
+#: and keeps λ·κ_*·E^I, κ_*² (the curvature in λ) and μ/κ_* far inside float64.
+KAPPA_MAX = 1e8
+#: Smallest |κ_*| accepted where an analysis divides by κ_* (``check_kappa(nonzero=True)``):
+#: the smallest physical κ_* is that of an O(z²) card for a Galactic pulsar at 10 pc
+#: (z ≈ 2e-9, κ_* ≈ 5e-18); below 1e-30 λ = μ/κ_* is meaningless.
+KAPPA_MIN = 1e-30
+_CHECK_CHUNK = 256  # redshifts per block of check_kappa's nested rule (256 × 64 × 64 floats)
 
 
 class Cosmology(NamedTuple):
@@ -127,20 +154,28 @@ def term_integrals(z: jax.Array, exponents: tuple[tuple[int, int], ...],
                    num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
     """∫_0^z (1+z')^a HI(z')^q / E(z') dz' for each static (a, q) in ``exponents``.
 
-    Returns an array of shape ``z.shape + (len(exponents),)``.
+    Returns an array of shape ``z.shape + (len(exponents),)``. Repeated pairs are integrated
+    once (the cost grows with the number of distinct pairs).
     """
     z = jnp.asarray(z, dtype=jnp.float64)
+    exponents = tuple(exponents)
+    position: dict[tuple[int, int], int] = {}
+    for e in exponents:
+        position.setdefault(e, len(position))
     nodes, weights = _nodes(z, num_nodes)
     inv_e = 1.0 / efunc(nodes, cosmo)
     one_plus = 1.0 + nodes
     hi = hi_function(nodes, cosmo, num_nodes) if any(q for _, q in exponents) else None
     cols = []
-    for a, q in exponents:
+    for a, q in position:
         integrand = inv_e * one_plus ** a
         if q:
             integrand = integrand * hi ** q
         cols.append(jnp.sum(weights * integrand, axis=-1))
-    return jnp.stack(cols, axis=-1)
+    out = jnp.stack(cols, axis=-1)
+    if len(position) != len(exponents):
+        out = out[..., np.asarray([position[e] for e in exponents])]
+    return out
 
 
 def _theta(card: DispersionCard, params: Mapping[str, float] | Sequence[float] | jax.Array | None
@@ -180,9 +215,16 @@ def kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology = DEFAULT_C
         One function of z per parameter.
     """
     require_x64()
-    ints = term_integrals(z, card.exponents, cosmo, num_nodes)
-    a = jnp.asarray(card.coefficient_matrix())
-    full = ints @ a
+    if _concrete(z, cosmo):
+        check_kappa(card, z, cosmo=cosmo, basis=True)
+    return _kappa_basis(z, card, cosmo, num_nodes)
+
+
+def _kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology, num_nodes: int
+                 ) -> tuple[jax.Array, jax.Array]:
+    exponents, matrix = card.reduced()
+    ints = term_integrals(z, exponents, cosmo, num_nodes)
+    full = ints @ jnp.asarray(matrix)
     return full[..., 0], full[..., 1:]
 
 
@@ -207,10 +249,150 @@ def kappa_star(z: jax.Array, card: DispersionCard,
     Returns
     -------
     array, shape z.shape
+
+    Raises
+    ------
+    CardError
+        For concrete (not traced) inputs where κ_* is not finite or exceeds
+        :data:`KAPPA_MAX` (:func:`check_kappa`).
+    ValueError
+        For a concrete redshift outside [0, :data:`Z_MAX`].
     """
-    offset, basis = kappa_basis(z, card, cosmo, num_nodes)
+    require_x64()
+    if _concrete(z, params, cosmo):
+        check_kappa(card, z, params, cosmo)
     theta = _theta(card, params)
+    offset, basis = _kappa_basis(z, card, cosmo, num_nodes)
     return offset + basis @ theta
+
+
+# ----------------------------------------------------------------------------------------------
+# validation of κ_* where a card meets a source (plain numpy: nothing is compiled)
+
+
+def _concrete(*values: object) -> bool:
+    """True when no leaf of ``values`` is a JAX tracer (the values are known now)."""
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(values))
+
+
+def _term_integrals_np(z: np.ndarray, exponents: tuple[tuple[int, int], ...], cosmo: Cosmology,
+                       num_nodes: int = DEFAULT_NUM_NODES) -> np.ndarray:
+    """:func:`term_integrals` in numpy for a 1-d ``z`` (shape (len(z), len(exponents)))."""
+    x, w = _gauss_legendre(num_nodes)
+    om, ode = float(cosmo.Om0), float(cosmo.Ode0)
+
+    def e_of(zz: np.ndarray) -> np.ndarray:
+        return np.sqrt(om * (1.0 + zz) ** 3 + ode)
+
+    nodes = 0.5 * z[:, None] * (1.0 + x)
+    weights = 0.5 * z[:, None] * w
+    inv_e = 1.0 / e_of(nodes)
+    hi = None
+    if any(q for _, q in exponents):
+        hi = np.empty_like(nodes)
+        for i in range(0, len(z), _CHECK_CHUNK):  # the nested rule: (chunk, n, n) at a time
+            outer = nodes[i:i + _CHECK_CHUNK]
+            inner = 0.5 * outer[..., None] * (1.0 + x)
+            hi[i:i + _CHECK_CHUNK] = e_of(outer) * np.sum(0.5 * outer[..., None] * w
+                                                          / e_of(inner), axis=-1)
+    cols = []
+    for a, q in exponents:
+        integrand = inv_e * (1.0 + nodes) ** a
+        if q:
+            integrand = integrand * hi ** q
+        cols.append(np.sum(weights * integrand, axis=-1))
+    return np.stack(cols, axis=-1)
+
+
+def check_kappa(card: DispersionCard, z: float | Sequence[float] | np.ndarray,
+                params: Mapping[str, float] | Sequence[float] | np.ndarray | None = None,
+                cosmo: Cosmology = DEFAULT_COSMOLOGY, *, nonzero: bool = False,
+                basis: bool = False, source: str = "") -> np.ndarray:
+    """Check κ_*(z) of a card at the redshifts where it is used; returns κ_* (numpy).
+
+    Evaluated in plain numpy (the quadrature of :func:`term_integrals`), so a bad card is
+    refused before anything is compiled by JAX/XLA. Called by :func:`kappa_star` and
+    :func:`kappa_basis` whenever their inputs are concrete; call it yourself before a jitted
+    evaluation (where z is traced), with ``nonzero=True`` where an analysis divides by κ_*.
+
+    Parameters
+    ----------
+    card : DispersionCard
+    z : float or array [dimensionless]
+        Redshift(s), each finite and in [0, :data:`Z_MAX`].
+    params : mapping or sequence, optional
+        The card's parameter values (its defaults if omitted).
+    cosmo : Cosmology
+    nonzero : bool
+        Also require |κ_*(z)| >= :data:`KAPPA_MIN` (for analyses that divide by κ_*).
+    basis : bool
+        Check the offset and each parameter's basis function of :func:`kappa_basis` (per
+        unit parameter value) instead of κ_* at ``params``.
+    source : str
+        Name of the source the redshifts belong to (for the message).
+
+    Returns
+    -------
+    numpy array, shape of ``z``
+        κ_*(z) (the offset of :func:`kappa_basis` when ``basis``).
+
+    Raises
+    ------
+    ValueError
+        For a redshift that is not finite or outside [0, :data:`Z_MAX`].
+    CardError
+        Naming the card file and its dominant term (``terms[k].coefficient``) where κ_* is not
+        finite or |κ_*| > :data:`KAPPA_MAX`, or (``nonzero``) naming ``terms`` where
+        |κ_*| < :data:`KAPPA_MIN`.
+    """
+    zs = np.asarray(z, dtype=np.float64)
+    flat = zs.reshape(-1)
+    at = f" (the redshift of source '{source}')" if source else ""
+    bad = flat[~(np.isfinite(flat) & (flat >= 0.0) & (flat <= Z_MAX))]
+    if bad.size:
+        raise ValueError(f"redshift z = {bad[0]:g}{at} is outside [0, {Z_MAX:g}]: κ_* of "
+                         f"card '{card.name}' is computed (and source cards are accepted) only "
+                         "there")
+    exponents, matrix = card.reduced()
+    first_term = {e: k for k, e in reversed(list(enumerate(card.exponents)))}
+    path = card.path or f"<card {card.name}>"
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        ints = _term_integrals_np(flat, exponents, cosmo)
+        if basis:
+            # (z, distinct pair, column): the offset and one basis function per parameter
+            parts = ints[:, :, None] * matrix[None, :, :]
+            names = ["", *(f" for parameter {p} = 1" for p in card.parameters)]
+        else:
+            if params is not None and not isinstance(params, Mapping):
+                params = np.asarray(params, dtype=np.float64).reshape(-1)
+            theta = np.asarray(card.parameter_vector(params), dtype=np.float64)
+            coefficients = matrix @ np.concatenate([[1.0], theta])
+            parts = (ints * coefficients)[:, :, None]
+            shown = ", ".join(f"{p} = {v:g}" for p, v in zip(card.parameters, theta,
+                                                             strict=True))
+            names = [f" with {shown}" if shown else ""]
+        values = np.sum(parts, axis=1)
+    for col, label in enumerate(names):
+        vals, contrib = values[:, col], parts[:, :, col]
+        wrong = ~np.isfinite(vals) | (np.abs(vals) > KAPPA_MAX) | ~np.all(np.isfinite(contrib),
+                                                                          axis=1)
+        if np.any(wrong):
+            i = int(np.argmax(wrong))
+            mag = np.where(np.isfinite(contrib[i]), np.abs(contrib[i]), np.inf)
+            k = first_term[exponents[int(np.argmax(mag))]]
+            raise CardError(path, f"terms[{k}].coefficient",
+                            f"κ_*(z = {flat[i]:g}){label} = {vals[i]:.6g}{at} is outside "
+                            f"[-{KAPPA_MAX:g}, {KAPPA_MAX:g}]: the card is not a physical "
+                            f"light-distance function there (the built-in cards have "
+                            f"|κ_*| < 5e3 for z <= {Z_MAX:g}); this term dominates")
+        if nonzero and not basis:
+            small = np.abs(vals) < KAPPA_MIN
+            if np.any(small):
+                i = int(np.argmax(small))
+                raise CardError(path, "terms", f"κ_*(z = {flat[i]:g}){label} = {vals[i]:.3g}"
+                                f"{at}: |κ_*| < {KAPPA_MIN:g}, the card predicts no lag there "
+                                "and λ = μ/κ_* is undefined")
+    return values[:, 0].reshape(zs.shape)
 
 
 def delay(energy: jax.Array, lam: jax.Array, kappa: jax.Array, order: int,

@@ -51,6 +51,17 @@ Prior file layout (every table optional)::
 Parameters not named keep their card values (card defaults for the dispersion parameters).
 Which nuisance fields each source has is listed by
 :func:`bayeslag.numpyro_models.nuisance_fields`.
+
+Checks (a :class:`PriorError`, a :class:`~bayeslag.CardError`, naming the file or option and
+the key): every parameter a finite number (``truncated_normal`` bounds may be −inf/+inf, never
+NaN), scales, ``a`` and ``b`` > 0, high > low with high − low finite, a ``truncated_normal``
+interval within 30 scales of ``loc`` (:data:`TRUNCATION_SCALES`: farther out its mass
+underflows), ``Lambda_min_GeV`` and ``Lambda_max_GeV`` in [1, 1e40] GeV
+(:data:`LAMBDA_SCALE_RANGE`: λ = 1/(H0 Λ^I) stays finite and non-zero for every allowed order
+I ≤ 4), vectors of at most :data:`MAX_VECTOR` values, string metadata, unknown tables,
+distributions and parameters, and nesting (``bayeslag._internal.toml.MAX_DEPTH``). Unknown
+card parameters, sources and nuisance fields are refused by
+:func:`bayeslag.numpyro_models.build_model`, which knows the card and the sources.
 """
 
 from __future__ import annotations
@@ -62,10 +73,13 @@ from typing import Any
 
 import numpy as np
 
-from bayeslag._internal.toml import CardError, read_toml
+from bayeslag._internal.toml import MAX_DEPTH, CardError, read_toml
 
 __all__ = [
     "DISTRIBUTIONS",
+    "LAMBDA_SCALE_RANGE",
+    "MAX_VECTOR",
+    "TRUNCATION_SCALES",
     "Prior",
     "PriorConfig",
     "PriorError",
@@ -95,6 +109,14 @@ _ALIASES = {"loguniform-scale": "loguniform_scale", "truncated-normal": "truncat
             "half_normal": "halfnormal", "log_normal": "lognormal", "log_uniform": "loguniform",
             "delta": "fixed"}
 _LAMBDA_ONLY = {"loguniform_scale"}
+
+#: Allowed Λ [GeV] of a ``loguniform_scale`` prior (inclusive): lag analyses probe 1e9 to
+#: 1e21 GeV; λ = 1/(H0 Λ^I) stays finite and non-zero over [1, 1e40] GeV for I ≤ 4.
+LAMBDA_SCALE_RANGE = (1.0, 1e40)
+#: A ``truncated_normal`` interval must come within this many scales of ``loc``.
+TRUNCATION_SCALES = 30.0
+#: Most values of a vector parameter (the most pulses a source card may have).
+MAX_VECTOR = 1000
 
 
 def _canonical_kind(kind: str) -> str:
@@ -158,6 +180,23 @@ class Prior:
         def bad(name: str, msg: str) -> PriorError:
             return PriorError(*self._loc(name), msg)
 
+        required, optional = DISTRIBUTIONS[k]
+        sizes = {name: p[name].size for name in (*required, *optional) if p[name].ndim}
+        if len(set(sizes.values())) > 1:
+            first, *rest = sizes
+            other = next(n for n in rest if sizes[n] != sizes[first])
+            raise bad(other, f"expected {sizes[first]} values (as many as {first}), got "
+                      f"{sizes[other]}")
+        for name, value in p.items():
+            if k == "truncated_normal" and name in ("low", "high"):
+                allowed = -math.inf if name == "low" else math.inf
+                ok = np.all(np.isfinite(value) | (value == allowed))
+                what = f"a number or {'-inf' if name == 'low' else 'inf'}"
+            else:
+                ok = np.all(np.isfinite(value))
+                what = "a finite number"
+            if not ok:
+                raise bad(name, f"expected {what}, got {self.params[name]!r}")
         if k in ("normal", "truncated_normal", "lognormal", "halfnormal"):
             if np.any(p["scale"] <= 0):
                 raise bad("scale", f"expected scale > 0, got {self.params['scale']!r}")
@@ -165,6 +204,20 @@ class Prior:
             if np.any(p["high"] <= p["low"]):
                 raise bad("high", f"expected high > low, got low = {self.params['low']!r}, "
                           f"high = {self.params['high']!r}")
+            finite = np.isfinite(p["low"]) & np.isfinite(p["high"])
+            with np.errstate(over="ignore"):
+                width = np.where(finite, p["high"] - p["low"], 0.0)
+            if not np.all(np.isfinite(width)):
+                raise bad("high", f"high − low overflows float64 (low = {self.params['low']!r}, "
+                          f"high = {self.params['high']!r})")
+        if k == "truncated_normal":
+            with np.errstate(over="ignore", invalid="ignore"):
+                near = np.maximum(p["low"] - p["loc"], p["loc"] - p["high"]) / p["scale"]
+            if np.any(near > TRUNCATION_SCALES):
+                raise bad("low" if np.any(p["low"] > p["loc"]) else "high",
+                          f"the interval [{self.params['low']!r}, {self.params['high']!r}] lies "
+                          f"more than {TRUNCATION_SCALES:g} scales from loc = "
+                          f"{self.params['loc']!r}: its probability underflows")
         if k == "loguniform" and np.any(p["low"] <= 0):
             raise bad("low", f"expected low > 0 for a log-uniform prior, got "
                       f"{self.params['low']!r}")
@@ -181,10 +234,12 @@ class Prior:
             if not hi > lo:
                 raise bad("Lambda_max_GeV", f"expected Λ_max > Λ_min = {float(lo):g} GeV, got "
                           f"{float(hi)!r}")
-        for name, value in p.items():
-            finite_ok = k == "truncated_normal" and name in ("low", "high")
-            if not finite_ok and not np.all(np.isfinite(value)):
-                raise bad(name, f"expected a finite number, got {self.params[name]!r}")
+            a, b = LAMBDA_SCALE_RANGE
+            for name, value in (("Lambda_min_GeV", lo), ("Lambda_max_GeV", hi)):
+                if not a <= value <= b:
+                    raise bad(name, f"{float(value)!r} is outside [{a:g}, {b:g}] GeV: lag "
+                              "analyses probe 1e9 to 1e21 GeV, and λ = 1/(H0 Λ^I) must stay "
+                              "finite and non-zero")
 
     # -- properties ----------------------------------------------------------------------
     @property
@@ -346,14 +401,22 @@ class Prior:
 
 def _as_number_or_vector(value: Any, loc: tuple[str, str]) -> float | tuple[float, ...]:
     def one(v: Any, key: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise PriorError(loc[0], key, f"expected a number, got {type(v).__name__} {v!r}")
-        return float(v)
+        if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+            text = repr(v)
+            text = text if len(text) <= 80 else text[:79] + "…"
+            raise PriorError(loc[0], key, f"expected a number, got {type(v).__name__} {text}")
+        try:
+            return float(v)
+        except OverflowError:  # an integer beyond the float range
+            raise PriorError(loc[0], key, f"expected a finite number, got an integer of "
+                             f"{int(v).bit_length()} bits") from None
 
     if isinstance(value, list | tuple | np.ndarray):
         vals = list(value)
         if not vals:
             raise PriorError(*loc, "expected a number or a non-empty array of numbers")
+        if len(vals) > MAX_VECTOR:
+            raise PriorError(*loc, f"{len(vals)} values is more than the {MAX_VECTOR} allowed")
         return tuple(one(v, f"{loc[1]}[{i}]") for i, v in enumerate(vals))
     if isinstance(value, str):
         raise PriorError(*loc, f"expected a number, got the string {value!r}; priors are "
@@ -428,14 +491,17 @@ def _prior_from_value(path: str, key: str, value: Any) -> Prior:
     return Prior(kind, params, origin=path, key=key)
 
 
-def _leaves(path: str, table: dict[str, Any], prefix: str, where: str
+def _leaves(path: str, table: dict[str, Any], prefix: str, where: str, depth: int = 0
             ) -> list[tuple[str, Prior]]:
     """Flatten nested tables down to prior leaves (tables holding 'dist', or numbers)."""
+    if depth > MAX_DEPTH:
+        raise PriorError(path, f"{where}{prefix}", f"nested too deeply: more than {MAX_DEPTH} "
+                         "levels of tables")
     out = []
     for key, value in table.items():
         name = f"{prefix}.{key}" if prefix else key
         if isinstance(value, dict) and "dist" not in value:
-            out.extend(_leaves(path, value, name, where))
+            out.extend(_leaves(path, value, name, where, depth + 1))
         else:
             out.append((name, _prior_from_value(path, f"{where}{name}", value)))
     return out
@@ -448,6 +514,13 @@ def parse_priors(data: dict[str, Any], path: str | Path = "<priors>") -> PriorCo
     for key in data:
         if key not in allowed:
             raise PriorError(path, key, f"unknown table; allowed are {', '.join(sorted(allowed))}")
+    for key in ("title", "note"):
+        if key in data and not isinstance(data[key], str):
+            raise PriorError(path, key, f"expected a string, got {type(data[key]).__name__}")
+    refs = data.get("references", [])
+    if not isinstance(refs, str) and not (isinstance(refs, list)
+                                          and all(isinstance(r, str) for r in refs)):
+        raise PriorError(path, "references", "expected a string or a list of strings")
     lam = None
     if "lambda" in data:
         lam = _prior_from_value(path, "lambda", data["lambda"])

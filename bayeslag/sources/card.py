@@ -6,12 +6,40 @@ any file, :func:`available` lists the built-in cards (``models/sources``), and
 :func:`source_model` goes straight to the pytree. A malformed card raises :class:`CardError`
 naming the file and the key. ``load_source``, ``load_source_file`` and ``available_sources``
 are the same functions under their older names.
+
+Bounds (checked when a card is read, before anything is compiled; each violation names the
+file and the key):
+
+* ``redshift`` in [0, 20] (:data:`REDSHIFT_RANGE`): where κ_* is validated
+  (:data:`bayeslag.physics.Z_MAX`), beyond the farthest γ-ray source (z ≈ 9.4);
+* ``num_events`` in [1, 10^8] (:data:`MAX_EVENTS`): ~3e4 × the largest built-in card; one
+  realisation of 10^8 events already takes ~2 GB;
+* window times finite with |t| ≤ 1e12 s (:data:`TIME_MAX`, ~30 000 years: MET, Unix and MJD
+  seconds fit), t_min < t_max, and the window wider than 1e-9 of |t| (float64 resolves it);
+* window energies in [1e-9, 1e6] TeV (:data:`ENERGY_RANGE`, 1 keV to 1 EeV), e_min < e_max;
+  ``e_ref`` in [0, e_max) (e_ref = e_max would make the lag lever E_max^I − E_ref^I zero);
+* spectral and decay indices in [-10, 10] (:data:`INDEX_RANGE`): observed photon indices lie
+  between about 1 and 5; |index| ≤ 10 keeps E^−index and its normalisation inside float64
+  over the widest energy window (15 decades);
+* ``e_cut`` ≥ 0.1 e_min (the range where the cutoff normalisation is validated to 1e-13), and
+  the cutoff must keep at least 1e-3 of the power law's events (:data:`MIN_ACCEPTANCE`: the
+  exact sampler draws by rejection);
+* pulse centres (``means``, ``peaks``) inside [t_min, t_max]; pulse widths in
+  [1e-6, 1e3] × (t_max − t_min) (:data:`WIDTH_RANGE`: narrower is a δ spike no instrument
+  resolves, wider is flat); amplitudes and table heights ≤ 1e30 (:data:`AMPLITUDE_MAX`, with
+  amplitudes ≥ 1e-30); at most 1000 pulses (:data:`MAX_PULSES`) and 10^5 table bins
+  (:data:`MAX_BINS`);
+* ``t_start`` of a power-law decay in [1e-6 s, t_max) (:data:`T_START_MIN`: t^−index stays
+  below 1e60);
+* background fractions in [0, 1) with sum < 1, at most 16 backgrounds
+  (:data:`MAX_BACKGROUNDS`).
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -21,14 +49,17 @@ from bayeslag._internal.toml import (
     CardError,
     as_float,
     check_keys,
+    check_length,
+    check_range,
     get_float,
     get_int,
     get_references,
     get_str,
     read_toml,
 )
+from bayeslag.physics import Z_MAX
 from bayeslag.sources.model import SourceCard, SourceModel
-from bayeslag.sources.spectra import PowerLaw, PowerLawCutoff
+from bayeslag.sources.spectra import PowerLaw, PowerLawCutoff, cutoff_acceptance
 from bayeslag.sources.templates import (
     AsymmetricGaussianPulses,
     GaussianPulses,
@@ -37,6 +68,18 @@ from bayeslag.sources.templates import (
 )
 
 __all__ = [
+    "AMPLITUDE_MAX",
+    "ENERGY_RANGE",
+    "INDEX_RANGE",
+    "MAX_BACKGROUNDS",
+    "MAX_BINS",
+    "MAX_EVENTS",
+    "MAX_PULSES",
+    "MIN_ACCEPTANCE",
+    "REDSHIFT_RANGE",
+    "TIME_MAX",
+    "T_START_MIN",
+    "WIDTH_RANGE",
     "CardError",
     "available",
     "available_sources",
@@ -46,6 +89,32 @@ __all__ = [
     "load_source_file",
     "source_model",
 ]
+
+#: Allowed source redshifts (inclusive): where κ_* is validated (physics.Z_MAX).
+REDSHIFT_RANGE = (0.0, Z_MAX)
+#: Most events a card may give (``num_events``).
+MAX_EVENTS = 10**8
+#: Largest |t| [s] of a window or template time.
+TIME_MAX = 1e12
+#: Allowed window energies [TeV] (inclusive): 1 keV to 1 EeV.
+ENERGY_RANGE = (1e-9, 1e6)
+#: Allowed spectral and decay indices (inclusive).
+INDEX_RANGE = (-10.0, 10.0)
+#: Smallest fraction of a power law's events a cutoff may keep (rejection sampling).
+MIN_ACCEPTANCE = 1e-3
+#: Allowed pulse widths as multiples of the window duration t_max − t_min (inclusive).
+WIDTH_RANGE = (1e-6, 1e3)
+#: Largest template amplitude or table height (amplitudes are also >= 1/AMPLITUDE_MAX).
+AMPLITUDE_MAX = 1e30
+#: Most pulses of a template.
+MAX_PULSES = 1000
+#: Most bins of a tabulated template.
+MAX_BINS = 100_000
+#: Earliest start [s] of a power-law decay.
+T_START_MIN = 1e-6
+#: Most background components.
+MAX_BACKGROUNDS = 16
+_CUTOFF_MIN = 0.1  # e_cut >= _CUTOFF_MIN × e_min
 
 _CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
@@ -77,12 +146,13 @@ def _get_table(path: Path, table: dict[str, Any], key: str, where: str) -> dict[
     return value
 
 
-def _get_float_list(path: Path, table: dict[str, Any], key: str, where: str
-                    ) -> tuple[float, ...]:
+def _get_float_list(path: Path, table: dict[str, Any], key: str, where: str,
+                    maximum: int = MAX_PULSES) -> tuple[float, ...]:
     value = table[key]
     if not isinstance(value, list) or not value:
         raise CardError(path, f"{where}{key}", "expected a non-empty array of numbers, got "
-                        f"{type(value).__name__} {value!r}")
+                        f"{type(value).__name__} {_short(value)}")
+    check_length(path, f"{where}{key}", value, maximum, "values")
     return tuple(as_float(path, v, f"{where}{key}[{i}]") for i, v in enumerate(value))
 
 
@@ -93,6 +163,17 @@ def _require_positive(path: Path, values: tuple[float, ...] | float, key: str,
         if not v > 0.0:
             suffix = f"[{i}]" if isinstance(values, tuple) else ""
             raise CardError(path, f"{key}{suffix}", f"expected a {what} number, got {v!r}")
+
+
+def _short(value: Any, width: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def _check_each(path: Path, values: tuple[float, ...], key: str, low: float, high: float,
+                why: str) -> None:
+    for i, v in enumerate(values):
+        check_range(path, f"{key}[{i}]", v, low, high, why)
 
 
 def _get_kind(path: Path, table: dict[str, Any], where: str, kinds: dict[str, Any]) -> str:
@@ -109,14 +190,18 @@ def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: floa
     keys = _TEMPLATE_KEYS[kind]
     check_keys(path, table, where, {"kind", *keys}, {"kind", *keys})
     if kind == "power_law_decay":
-        index = get_float(path, table, "index", where)
+        index = _get_index(path, table, where)
         t_start = get_float(path, table, "t_start", where)
         _require_positive(path, t_start, f"{where}t_start")
         if t_start >= t_max:
             raise CardError(path, f"{where}t_start", f"the emission starts at {t_start} s, "
                             f"after the window ends (t_max = {t_max} s)")
+        check_range(path, f"{where}t_start", t_start, T_START_MIN, t_max,
+                    f"a decay t^-index starting earlier than {T_START_MIN:g} s after the "
+                    "trigger is not resolved by any instrument", closed=(True, False))
         return PowerLawDecay(index=index, t_start=t_start)
-    lists = {k: _get_float_list(path, table, k, where) for k in keys}
+    maximum = MAX_BINS + 1 if kind == "tabulated" else MAX_PULSES
+    lists = {k: _get_float_list(path, table, k, where, maximum) for k in keys}
     if kind == "tabulated":
         edges, heights = lists["edges"], lists["heights"]
         if len(edges) != len(heights) + 1:
@@ -127,6 +212,11 @@ def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: floa
         if any(h < 0 for h in heights) or not any(h > 0 for h in heights):
             raise CardError(path, f"{where}heights", "expected non-negative heights, "
                             "at least one positive")
+        _check_each(path, edges, f"{where}edges", -TIME_MAX, TIME_MAX,
+                    f"times are limited to ±{TIME_MAX:g} s")
+        _check_each(path, heights, f"{where}heights", 0.0, AMPLITUDE_MAX,
+                    "heights are relative; keep them within float64 when multiplied by "
+                    "bin widths")
         if edges[0] >= t_max or edges[-1] <= t_min:
             raise CardError(path, f"{where}edges", f"the table [{edges[0]}, {edges[-1]}] s "
                             f"does not overlap the window [{t_min}, {t_max}] s")
@@ -138,8 +228,19 @@ def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: floa
             if lengths[k] != lengths[first]:
                 raise CardError(path, f"{where}{k}", f"expected {lengths[first]} values (as "
                                 f"many as {first}), got {lengths[k]}")
-    for k in keys[1:]:  # widths and amplitudes; means/peaks may be any real
+    for k in keys[1:]:  # widths and amplitudes
         _require_positive(path, lists[k], f"{where}{k}")
+    centre = keys[0]
+    _check_each(path, lists[centre], f"{where}{centre}", t_min, t_max,
+                "a pulse must peak inside the observation window [t_min, t_max]")
+    duration = t_max - t_min
+    for k in keys[1:-1]:
+        _check_each(path, lists[k], f"{where}{k}", WIDTH_RANGE[0] * duration,
+                    WIDTH_RANGE[1] * duration, f"pulse widths must lie within "
+                    f"[{WIDTH_RANGE[0]:g}, {WIDTH_RANGE[1]:g}] × the window duration "
+                    f"{duration:g} s (narrower is a δ spike, wider is flat)")
+    _check_each(path, lists["amplitudes"], f"{where}amplitudes", 1.0 / AMPLITUDE_MAX,
+                AMPLITUDE_MAX, "amplitudes are relative peak heights")
     if kind == "gaussians":
         return GaussianPulses(means=lists["means"], sigmas=lists["sigmas"],
                               amplitudes=lists["amplitudes"])
@@ -153,12 +254,28 @@ def _parse_spectrum(path: Path, table: dict[str, Any], where: str, e_min: float,
     kind = _get_kind(path, table, where, _SPECTRUM_KEYS)
     keys = _SPECTRUM_KEYS[kind]
     check_keys(path, table, where, {"kind", *keys}, {"kind", *keys})
-    index = get_float(path, table, "index", where)
+    index = _get_index(path, table, where)
     if kind == "power_law":
         return PowerLaw(index=index, e_min=e_min, e_max=e_max)
     e_cut = get_float(path, table, "e_cut", where)
     _require_positive(path, e_cut, f"{where}e_cut")
+    check_range(path, f"{where}e_cut", e_cut, _CUTOFF_MIN * e_min, math.inf,
+                f"a cutoff below {_CUTOFF_MIN:g} × e_min = {_CUTOFF_MIN * e_min:g} TeV leaves "
+                "no events in the window (and is outside the validated normalisation)")
+    kept = cutoff_acceptance(index, e_cut, e_min, e_max)
+    if not kept >= MIN_ACCEPTANCE:
+        raise CardError(path, f"{where}e_cut", f"{e_cut!r} keeps only {kept:.3g} of the "
+                        f"power law's events in the window (at least {MIN_ACCEPTANCE:g} "
+                        "needed: events are drawn by rejection); raise e_cut or the index")
     return PowerLawCutoff(index=index, e_cut=e_cut, e_min=e_min, e_max=e_max)
+
+
+def _get_index(path: Path, table: dict[str, Any], where: str) -> float:
+    lo, hi = INDEX_RANGE
+    return check_range(path, f"{where}index", get_float(path, table, "index", where), lo, hi,
+                       f"observed photon and decay indices lie between about 1 and 5; "
+                       f"|index| <= {hi:g} keeps E^-index inside float64 over any allowed "
+                       "window")
 
 
 def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
@@ -170,9 +287,16 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     redshift = get_float(path, data, "redshift")
     if redshift < 0.0:
         raise CardError(path, "redshift", f"expected a redshift >= 0, got {redshift}")
+    check_range(path, "redshift", redshift, *REDSHIFT_RANGE,
+                f"κ_* is validated up to z = {Z_MAX:g}, beyond the farthest γ-ray source "
+                "(z ≈ 9.4)")
     num_events = get_int(path, data, "num_events")
     if num_events < 1:
         raise CardError(path, "num_events", f"expected a positive integer, got {num_events}")
+    if num_events > MAX_EVENTS:
+        raise CardError(path, "num_events", f"{num_events} is outside [1, {MAX_EVENTS:.0e}]: "
+                        "no single-source data set is that large, and one realisation of "
+                        f"{MAX_EVENTS:.0e} events already takes ~2 GB")
     e_ref = get_float(path, data, "e_ref", default=0.0)
     if e_ref < 0.0:
         raise CardError(path, "e_ref", f"expected a reference energy >= 0 TeV, got {e_ref}")
@@ -184,13 +308,26 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     check_keys(path, window, "window.", _WINDOW_KEYS, _WINDOW_KEYS)
     t_min, t_max, e_min, e_max = (get_float(path, window, k, "window.")
                                   for k in ("t_min", "t_max", "e_min", "e_max"))
+    for key, value in (("t_min", t_min), ("t_max", t_max)):
+        check_range(path, f"window.{key}", value, -TIME_MAX, TIME_MAX,
+                    f"times are limited to ±{TIME_MAX:g} s (~30 000 years)")
     if t_min >= t_max:
         raise CardError(path, "window.t_max", f"expected t_max > t_min, got t_min = {t_min} s, "
                         f"t_max = {t_max} s")
+    if t_max - t_min <= 1e-9 * max(abs(t_min), abs(t_max)):
+        raise CardError(path, "window.t_max", f"the window [{t_min!r}, {t_max!r}] s is "
+                        "narrower than 1e-9 of its times: float64 cannot resolve events in it "
+                        "(give times relative to a reference time)")
     _require_positive(path, e_min, "window.e_min")
+    for key, value in (("e_min", e_min), ("e_max", e_max)):
+        check_range(path, f"window.{key}", value, *ENERGY_RANGE,
+                    "energies in TeV from 1 keV to 1 EeV")
     if e_min >= e_max:
         raise CardError(path, "window.e_max", f"expected e_max > e_min, got e_min = {e_min} "
                         f"TeV, e_max = {e_max} TeV")
+    if e_ref >= e_max:
+        raise CardError(path, "e_ref", f"{e_ref!r} is outside [0, e_max = {e_max:g}) TeV: the "
+                        "lag lever E_max^I − E_ref^I that sets the lag scale must be positive")
 
     signal = _get_table(path, data, "signal", "")
     check_keys(path, signal, "signal.", _SIGNAL_KEYS, _SIGNAL_KEYS)
@@ -202,6 +339,7 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     raw_bgs = data.get("backgrounds", [])
     if not isinstance(raw_bgs, list):
         raise CardError(path, "backgrounds", "expected an array of tables [[backgrounds]]")
+    check_length(path, "backgrounds", raw_bgs, MAX_BACKGROUNDS, "[[backgrounds]]")
     backgrounds: list[tuple[str, float, Any]] = []
     for i, raw in enumerate(raw_bgs):
         where = f"backgrounds[{i}]."

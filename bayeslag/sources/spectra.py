@@ -4,15 +4,18 @@
 (normalisation and CDF by a composite Gauss–Legendre rule in log E, exact sampling by
 rejection from the pure power law) are ``NamedTuple`` pytrees with pure ``jax.numpy``
 methods ``pdf``, ``log_pdf``, ``cdf`` and ``sample(key, shape)``; :data:`Spectrum` is their
-union.
+union. :func:`cutoff_acceptance` (plain numpy, for validating cards) is the fraction of
+power-law proposals the cutoff's rejection sampler keeps.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from bayeslag.sources.numerics import exprel, f64, gauss_legendre, log1p_frac, uniform
 
@@ -20,6 +23,7 @@ __all__ = [
     "PowerLaw",
     "PowerLawCutoff",
     "Spectrum",
+    "cutoff_acceptance",
 ]
 
 
@@ -94,6 +98,26 @@ def _cutoff_integral(log_lo: jax.Array, log_hi: jax.Array, index: jax.Array,
     nodes = starts + 0.5 * panel * (1.0 + x)
     integrand = jnp.exp((1.0 - index) * nodes - jnp.exp(nodes) / e_cut)
     return jnp.sum(0.5 * panel * w * integrand, axis=(-2, -1))
+
+
+def cutoff_acceptance(index: float, e_cut: float, e_min: float, e_max: float,
+                      panels: int = 64) -> float:
+    """Mean acceptance exp(−(E − e_min)/e_cut) of :meth:`PowerLawCutoff.sample`'s proposals.
+
+    The ratio ∫ E^−γ exp(−(E − e_min)/e_cut) dE / ∫ E^−γ dE over [e_min, e_max], by a
+    composite Gauss–Legendre rule in log E evaluated in log space (plain numpy, nothing is
+    compiled; no overflow for any index and window a card allows). The sampler needs about
+    log(size)/acceptance rounds.
+    """
+    x, w = gauss_legendre(_CUTOFF_NODES)
+    lo, hi = math.log(e_min), math.log(e_max)
+    h = (hi - lo) / panels
+    nodes = (lo + h * np.arange(panels))[:, None] + 0.5 * h * (1.0 + x)
+    log_pl = (1.0 - index) * nodes
+    with np.errstate(over="ignore", under="ignore"):
+        log_cut = log_pl - (np.exp(nodes) - e_min) / e_cut
+    shift = float(np.max(log_pl))
+    return float(np.sum(w * np.exp(log_cut - shift)) / np.sum(w * np.exp(log_pl - shift)))
 
 
 class PowerLawCutoff(NamedTuple):

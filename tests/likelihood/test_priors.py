@@ -255,3 +255,73 @@ def test_parse_priors_from_dict_names_origin():
     with pytest.raises(PriorError, match=r"inline: key 'nuisance.src.spectrum.index': "
                        r"expected a table"):
         parse_priors({"nuisance": {"src": {"spectrum": {"index": "wide"}}}}, "inline")
+
+
+# ----------------------------------------------------------------------------------------------
+# bounds (issue 12): non-finite values, widths, truncation, Λ range, sizes, metadata, nesting
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('dist = "uniform"\nlow = nan\nhigh = 1.0', r"key 'lambda.low': expected a finite number"),
+    ('dist = "uniform"\nlow = -1e308\nhigh = 1e308', r"key 'lambda.high': high − low overflows"),
+    ('dist = "truncated_normal"\nloc = 0.0\nscale = 1.0\nlow = nan',
+     r"key 'lambda.low': expected a number or -inf, got nan"),
+    ('dist = "truncated_normal"\nloc = 0.0\nscale = 1.0\nhigh = -inf',
+     r"key 'lambda.high': expected a number or inf"),
+    ('dist = "truncated_normal"\nloc = 0.0\nscale = 1.0\nlow = 31.0',
+     r"key 'lambda.low': the interval .* more than 30 scales from loc"),
+    ('dist = "truncated_normal"\nloc = 0.0\nscale = 1.0\nhigh = -40.0',
+     r"key 'lambda.high': the interval"),
+    ('dist = "loguniform_scale"\nLambda_min_GeV = 0.5\nLambda_max_GeV = 1e19',
+     r"key 'lambda.Lambda_min_GeV': 0.5 is outside \[1, 1e\+40\] GeV"),
+    ('dist = "loguniform_scale"\nLambda_min_GeV = 1e10\nLambda_max_GeV = 1e41',
+     r"key 'lambda.Lambda_max_GeV': 1e\+41 is outside"),
+    (f'dist = "normal"\nloc = {"9" * 400}\nscale = 1.0',
+     r"key 'lambda.loc': expected a finite number, got an integer of 1329 bits"),
+])
+def test_bounds(tmp_path, text, message):
+    with pytest.raises(PriorError, match=message):
+        load_priors(_write(tmp_path, f"[lambda]\n{text}\n"))
+
+
+def test_vector_bounds(tmp_path):
+    loc = ", ".join(["0.9"] * 1001)
+    with pytest.raises(PriorError, match=r"key 'nuisance.src.template.means.loc': 1001 values "
+                       r"is more than the 1000 allowed"):
+        load_priors(_write(tmp_path, f'[nuisance.src]\n"template.means" = {{ dist = "normal", '
+                           f'loc = [{loc}], scale = 0.1 }}\n'))
+    with pytest.raises(PriorError, match=r"key 'nuisance.src.m.scale': expected 2 values \(as "
+                       r"many as loc\), got 3"):
+        load_priors(_write(tmp_path, '[nuisance.src]\nm = { dist = "normal", loc = [0.8, 0.9], '
+                           'scale = [0.1, 0.1, 0.1] }\n'))
+
+
+@pytest.mark.parametrize(("text", "key"), [("title = 5", "title"), ("note = [1]", "note"),
+                                           ("references = 3", "references")])
+def test_metadata_types(tmp_path, text, key):
+    with pytest.raises(PriorError, match=rf"key '{key}': expected a string"):
+        load_priors(_write(tmp_path, text + "\n"))
+
+
+def test_nesting(tmp_path):
+    deep = "[nuisance." + ".".join(["a"] * 100) + "]\nx = 1.0\n"
+    with pytest.raises(PriorError, match=r"key 'nuisance': nested too deeply"):
+        load_priors(_write(tmp_path, deep))
+    with pytest.raises(PriorError, match=r"key '<file>': nested too deeply"):
+        load_priors(_write(tmp_path, "x = " + "[" * 5000 + "]" * 5000 + "\n"))
+    # parse_priors walks dicts built in code with the same guard
+    table: dict = {"x": 1.0}
+    for _ in range(100):
+        table = {"a": table}
+    with pytest.raises(PriorError, match=r"nested too deeply"):
+        parse_priors({"nuisance": {"src": table}}, "inline")
+
+
+def test_priors_at_their_bounds(tmp_path):
+    cfg = load_priors(_write(tmp_path, '[lambda]\ndist = "loguniform_scale"\n'
+                             'Lambda_min_GeV = 1.0\nLambda_max_GeV = 1e40\n'
+                             '[parameters]\neta3 = { dist = "truncated_normal", loc = 0.0, '
+                             'scale = 1.0, low = -30.0, high = -29.0 }\n'))
+    assert cfg.lam.lambda_range(4, 73.0)[1] < math.inf
+    assert 0.0 < cfg.lam.lambda_range(4, 73.0)[0]
+    assert cfg.parameters["eta3"].support() == (-30.0, -29.0)

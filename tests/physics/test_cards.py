@@ -353,6 +353,140 @@ def test_bad_card_bad_name(tmp_path, name):
 
 
 # ----------------------------------------------------------------------------------------------
+# bounds (issue 12): order, terms, exponents, coefficients; κ_* where a card meets a source
+
+
+def _card_text(order=1, m=1, p=0, q=0, c="1.0", extra=""):
+    return (f'name = "x"\norder = {order}\n{extra}[[terms]]\nm = {m}\np = {p}\nq = {q}\n'
+            f"coefficient = {c}\n")
+
+
+@pytest.mark.parametrize(("kwargs", "key", "fragment"), [
+    ({"order": 5}, "order", "<= 4"),
+    ({"order": 1000}, "order", "<= 4"),
+    ({"m": 11}, "terms[0].m", "<= 10"),
+    ({"m": -11}, "terms[0].m", ">= -10"),
+    ({"p": 11}, "terms[0].p", "<= 10"),
+    ({"q": 11}, "terms[0].q", "<= 10"),
+    ({"c": "1e308"}, "terms[0].coefficient", "outside [-1e+06, 1e+06]"),
+    ({"c": "-1000000.000001"}, "terms[0].coefficient", "outside"),
+    ({"c": "9" * 400}, "terms[0].coefficient", "finite"),
+    ({"c": "{ eta = 1e7 }", "extra": "[parameters]\neta = 1.0\n"}, "terms[0].coefficient.eta",
+     "outside"),
+    ({"c": "{ eta = 1.0 }", "extra": "[parameters]\neta = -2e6\n"}, "parameters.eta",
+     "outside"),
+])
+def test_bad_card_outside_bounds(tmp_path, kwargs, key, fragment):
+    _assert_card_error(tmp_path, _card_text(**kwargs), key, fragment)
+
+
+def test_bad_card_too_many_terms_and_parameters(tmp_path):
+    many = 'name = "x"\norder = 1\n' + "[[terms]]\nm = 1\ncoefficient = 1.0\n" * 1001
+    _assert_card_error(tmp_path, many, "terms", "1001", "1000 allowed")
+    params = "[parameters]\n" + "".join(f"e{i} = 0.0\n" for i in range(101))
+    _assert_card_error(tmp_path, _card_text(extra=params), "parameters", "100 allowed")
+
+
+def test_card_exactly_at_the_bounds(tmp_path):
+    """order 4, |m|, |p| = 10, q = 10, coefficient ±1e6 and 1000 terms are accepted."""
+    text = (_card_text(order=4, m=10, p=-10, c="1e6")
+            + "[[terms]]\nm = -10\np = 10\nq = 10\ncoefficient = -1e6\n"
+            + "[[terms]]\nm = 1\ncoefficient = 0.5\n" * (cards.MAX_TERMS - 2))
+    card = cards.load_file(_write(tmp_path, text))
+    assert card.order == 4 and len(card.terms) == cards.MAX_TERMS
+    assert card.exponents[:3] == ((0, 0), (0, 10), (1, 0))
+
+
+def test_bounds_are_stated():
+    assert cards.ORDER_RANGE == (1, 4) and cards.MAX_TERMS == 1000
+    assert cards.POWER_RANGE == (-10, 10) and cards.HI_POWER_RANGE == (0, 10)
+    assert cards.COEFFICIENT_MAX == 1e6 and cards.MAX_PARAMETERS == 100
+    for name in cards.available():  # every built-in card is well inside them
+        card = cards.load(name)
+        assert card.order <= 2 and len(card.terms) <= 5
+        assert np.all(np.abs(card.coefficient_matrix()) <= 14.0)
+
+
+def test_reduced_sums_terms_with_the_same_integrand():
+    """Terms sharing (power of 1+z, power of HI) share one integral: the reduced matrix sums
+    their rows, and κ_* equals the sum over the full list of terms."""
+    terms = (Term(m=1, p=0, q=0, constant=0.25), Term(m=0, p=1, q=0, constant=0.5),
+             Term(m=-1, p=0, q=0, constant=2.0), Term(m=1, p=0, q=0, constant=0.25))
+    card = DispersionCard(name="dup", title="dup", order=1, terms=terms)
+    exps, matrix = card.reduced()
+    assert exps == ((1, 0), (-1, 0))
+    np.testing.assert_array_equal(matrix, [[1.0], [2.0]])
+    z = np.asarray([0.1, 0.9, 3.0])
+    full = np.asarray(physics.term_integrals(z, card.exponents)) @ card.term_coefficients()
+    want = (np.asarray(physics.kappa_star(z, cards.load("JP")))
+            + 2.0 * np.asarray(physics.kappa_star(z, cards.load("RekaP"))))
+    np.testing.assert_allclose(np.asarray(physics.kappa_star(z, card)), full, rtol=1e-14)
+    np.testing.assert_allclose(full, want, rtol=1e-14)
+    builtin = cards.load("DSR")  # distinct pairs: the matrix itself
+    np.testing.assert_array_equal(builtin.reduced()[1], builtin.coefficient_matrix())
+
+
+def test_kappa_cost_is_linear_in_the_number_of_terms():
+    """20 001 terms (built in code, beyond the file bound) cost no more than a few distinct
+    integrals: κ_* of 20 001 copies of B_1 = 1e-5 is 0.20001 κ_JP, in well under a second."""
+    import time
+
+    card = DispersionCard(name="many", title="many", order=1,
+                          terms=(Term(m=1, p=0, q=0, constant=1e-5),) * 20_001)
+    z = np.asarray([0.5])
+    physics.kappa_star(z, cards.load("JP")).block_until_ready()  # warm the op cache
+    start = time.perf_counter()
+    value = float(physics.kappa_star(z, card)[0])
+    assert time.perf_counter() - start < 1.0
+    assert value == pytest.approx(0.20001 * float(physics.kappa_star(0.5, cards.load("JP"))),
+                                  rel=1e-12)
+
+
+def test_check_kappa_refuses_absurd_values_at_the_redshift_used(tmp_path):
+    """κ_*(5) ≈ 3e31 of a card inside every static bound is refused where it is used, naming
+    the dominant term; --param values are checked too; check_kappa returns κ_* otherwise."""
+    path = _write(tmp_path, _card_text() + "[[terms]]\nm = 10\np = 10\nq = 10\n"
+                  "coefficient = 1e6\n")
+    card = cards.load_file(path)
+    np.testing.assert_allclose(physics.check_kappa(card, [0.0, 1e-3]),
+                               np.asarray(physics.kappa_star(np.asarray([0.0, 1e-3]), card)),
+                               rtol=1e-12)
+    for call in (lambda: physics.check_kappa(card, 5.0, source="far"),
+                 lambda: physics.kappa_star(5.0, card),
+                 lambda: physics.kappa_basis(np.asarray([5.0]), card)):
+        with pytest.raises(CardError, match=r"key 'terms\[1\]\.coefficient': κ_\*\(z = 5\)") as e:
+            call()
+        assert str(path) in str(e.value) and "outside [-1e+08, 1e+08]" in str(e.value)
+    dsr = cards.load("DSR")
+    with pytest.raises(CardError, match=r"eta3 = 1e\+300"):
+        physics.kappa_star(0.5, dsr, {"eta3": 1e300})
+    with pytest.raises(ValueError, match=r"z = 21 .* outside \[0, 20\]"):
+        physics.check_kappa(dsr, [0.5, 21.0])
+    with pytest.raises(ValueError, match=r"z = nan"):
+        physics.check_kappa(dsr, float("nan"))
+
+
+def test_check_kappa_nonzero_for_analyses_that_divide():
+    """nonzero=True refuses |κ_*| < KAPPA_MIN (κ_* = 0 at z = 0, or a card of zeros)."""
+    jp = cards.load("JP")
+    assert physics.check_kappa(jp, 0.0) == 0.0
+    with pytest.raises(CardError, match=r"key 'terms': κ_\*\(z = 0\) = 0 .*predicts no lag"):
+        physics.check_kappa(jp, [0.5, 0.0], nonzero=True, source="here")
+    assert physics.check_kappa(jp, 2e-9, nonzero=True) == pytest.approx(2e-9, rel=1e-6)
+
+
+def test_kappa_checks_skip_traced_inputs():
+    """Under jit/grad the check cannot see values and is skipped (the card's static bounds
+    still hold); the jitted result equals the eager one."""
+    card = cards.load("DSR2")
+    z = jnp.asarray([0.1, 0.5, 2.0])
+    eager = np.asarray(physics.kappa_star(z, card))
+    jitted = np.asarray(jax.jit(physics.kappa_star, static_argnames=("card",))(z, card))
+    np.testing.assert_allclose(jitted, eager, rtol=1e-14)
+    assert np.isfinite(float(jax.grad(lambda zz: physics.kappa_star(zz, card))(0.5)))
+
+
+# ----------------------------------------------------------------------------------------------
 # parameters
 
 

@@ -34,6 +34,7 @@ from bayeslag.sources import (
     Tabulated,
     available_sources,
     load_source,
+    load_source_file,
     source_model,
 )
 
@@ -214,6 +215,99 @@ def test_bad_card(tmp_path, case):
     assert info.value.key == key
     assert str(path) in str(info.value)
     assert message in str(info.value)
+
+
+BOUND_CARDS = {  # issue 12: each bound of the module docstring of bayeslag.sources.card
+    "index_1e5": ((('index = 2.4', 'index = 1e5'),), "signal.spectrum.index",
+                  "100000.0 is outside [-10, 10]"),
+    "background_index": ((('index = 2.7', 'index = -10.5'),), "backgrounds[0].spectrum.index",
+                         "is outside [-10, 10]"),
+    "num_events_1e12": ((('num_events = 1491', 'num_events = 1000000000000'),), "num_events",
+                        "is outside [1, 1e+08]"),
+    "redshift_above_20": ((('redshift = 0.034', 'redshift = 20.5'),), "redshift",
+                          "is outside [0, 20]"),
+    "t_max_beyond_1e12": ((('t_max = 2750.0 ', 't_max = 2e12 '),), "window.t_max", "outside"),
+    "e_max_beyond_1e6": ((('e_max = 12.0', 'e_max = 2e6'),), "window.e_max", "outside"),
+    "e_min_below_1e-9": ((('e_min = 0.15', 'e_min = 1e-10'),), "window.e_min", "outside"),
+    "e_ref_at_e_max": ((('e_ref = 0.0 ', 'e_ref = 12.0 '),), "e_ref", "outside [0, e_max"),
+    "mean_outside_window": ((('means = [2004.9]', 'means = [3000.0]'),),
+                            "signal.template.means[0]", "outside [0, 2750]"),
+    "sigma_too_narrow": ((('sigmas = [221.51]', 'sigmas = [1e-3]'),),
+                         "signal.template.sigmas[0]", "outside"),
+    "sigma_too_wide": ((('sigmas = [221.51]', 'sigmas = [3e6]'),), "signal.template.sigmas[0]",
+                       "outside"),
+    "amplitude_too_large": ((('amplitudes = [1.0]', 'amplitudes = [1e31]'),),
+                            "signal.template.amplitudes[0]", "outside"),
+    "amplitude_too_small": ((('amplitudes = [1.0]', 'amplitudes = [1e-31]'),),
+                            "signal.template.amplitudes[0]", "outside"),
+    "window_unresolved": ((('t_min = 0.0 ', 't_min = 2749.9999999999995 '),), "window.t_max",
+                          "float64 cannot resolve"),
+    "cutoff_below_e_min": ((('[signal.spectrum]\nkind = "power_law"\nindex = 2.4',
+                             '[signal.spectrum]\nkind = "power_law_cutoff"\nindex = 2.4\n'
+                             'e_cut = 0.01'),), "signal.spectrum.e_cut", "outside"),
+    "cutoff_keeps_nothing": ((('[signal.spectrum]\nkind = "power_law"\nindex = 2.4',
+                               '[signal.spectrum]\nkind = "power_law_cutoff"\nindex = -10.0\n'
+                               'e_cut = 0.02'),), "signal.spectrum.e_cut", "keeps only"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BOUND_CARDS))
+def test_card_outside_bounds(tmp_path, case):
+    """Each value outside the stated bounds raises CardError naming the file, key and bound."""
+    replacements, key, message = BOUND_CARDS[case]
+    path = _bad_card(tmp_path, *replacements)
+    with pytest.raises(CardError) as info:
+        load_source(path)
+    assert info.value.key == key
+    assert str(path) in str(info.value)
+    assert message in str(info.value)
+
+
+def test_too_many_pulses_and_backgrounds(tmp_path):
+    n = 1001
+    path = _bad_card(tmp_path, ('means = [2004.9]', f"means = [{', '.join(['2000.0'] * n)}]"),
+                     ('sigmas = [221.51]', f"sigmas = [{', '.join(['200.0'] * n)}]"),
+                     ('amplitudes = [1.0]', f"amplitudes = [{', '.join(['1.0'] * n)}]"))
+    with pytest.raises(CardError, match=r"key 'signal.template.means': 1001 values is more than "
+                       r"the 1000 allowed"):
+        load_source(path)
+    extra = "".join(f'\n[[backgrounds]]\nname = "b{i}"\nfraction = 0.001\n'
+                    '[backgrounds.spectrum]\nkind = "power_law"\nindex = 3.0\n'
+                    for i in range(16))
+    path = _bad_card(tmp_path, append=extra)
+    with pytest.raises(CardError, match=r"key 'backgrounds': 17 \[\[backgrounds\]\] is more"):
+        load_source(path)
+
+
+def test_card_exactly_at_the_bounds(tmp_path):
+    """Values exactly at the bounds are accepted and kept as written."""
+    lo, hi = (f * 2750.0 for f in (1e-6, 1e3))
+    path = _bad_card(tmp_path, ('redshift = 0.034', 'redshift = 20.0'),
+                     ('num_events = 1491', 'num_events = 100000000'),
+                     ('e_min = 0.15', 'e_min = 1e-9'), ('e_max = 12.0', 'e_max = 1e6'),
+                     ('index = 2.4', 'index = 10.0'), ('index = 2.7', 'index = -10.0'),
+                     ('means = [2004.9]', 'means = [2750.0]'),
+                     ('sigmas = [221.51]', f'sigmas = [{hi!r}]'),
+                     ('amplitudes = [1.0]', 'amplitudes = [1e30]'))
+    card = load_source_file(path)  # not load_source: it caches by path
+    assert (card.redshift, card.num_events, card.e_min, card.e_max) == (20.0, 10**8, 1e-9, 1e6)
+    assert card.spectrum.index == 10.0 and card.backgrounds[0][2].index == -10.0
+    assert card.template == GaussianPulses(means=(2750.0,), sigmas=(hi,), amplitudes=(1e30,))
+    path = _bad_card(tmp_path, ('sigmas = [221.51]', f'sigmas = [{lo!r}]'),
+                     ('amplitudes = [1.0]', 'amplitudes = [1e-30]'), ('means = [2004.9]',
+                                                                     'means = [0.0]'))
+    assert load_source_file(path).template.sigmas == (lo,)
+
+
+@pytest.mark.parametrize(("index", "e_cut", "e_min", "e_max"),
+                         [(1.8, 2.0, 0.1, 10.0), (-3.0, 0.5, 0.1, 10.0), (4.0, 0.2, 0.3, 2.0)])
+def test_cutoff_acceptance_vs_quad(index, e_cut, e_min, e_max):
+    """cutoff_acceptance = ∫E^-γ exp(−(E − e_min)/e_cut) / ∫E^-γ (scipy.integrate.quad)."""
+    from bayeslag.sources.spectra import cutoff_acceptance
+
+    num = quad(lambda e: e ** -index * math.exp(-(e - e_min) / e_cut), e_min, e_max)
+    den = quad(lambda e: e ** -index, e_min, e_max)
+    assert cutoff_acceptance(index, e_cut, e_min, e_max) == pytest.approx(num / den, rel=1e-10)
 
 
 def test_user_card_by_path(tmp_path):
