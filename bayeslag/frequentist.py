@@ -36,6 +36,7 @@ from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     PLANCK_ENERGY_GEV,
     Cosmology,
+    check_kappa,
     kappa_star,
     scale_from_lambda,
 )
@@ -245,6 +246,8 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     if len(set(names)) != len(names):
         raise ValueError(f"each source may appear once in a combination, got {names}")
     theta = None if params is None else card.parameter_vector(params)
+    for c in cards:  # finite, representable and nonzero, before anything is compiled
+        check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name)
     kappas = [float(_kappa_jit(c.redshift, card, theta, cosmo)) for c in cards]
     models = [c.model() for c in cards]
     datas = [d for d, _ in datasets]

@@ -60,6 +60,8 @@ from bayeslag.sources import SourceCard, SourceModel, choose, load_source
 
 #: Most events (all realisations) one :func:`simulate` call makes: XLA indexes with int32.
 MAX_BATCH_EVENTS = 2**31 - 1
+#: Least fraction of the signal that must arrive inside the window (draws are by rejection).
+MIN_ACCEPTANCE = 1e-6
 
 __all__ = ["SimulatedBatch", "emission_window", "signal_acceptance", "simulate"]
 
@@ -467,8 +469,19 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
         raise ValueError(f"source {card.name}: no signal emission can be observed inside the "
                          f"window at lam = {lam} (acceptance {acceptance}); check the template "
                          "and the window")
+    if acceptance < MIN_ACCEPTANCE:
+        raise ValueError(f"source {card.name}: at lam = {lam:g} only a fraction {acceptance:.3g} "
+                         f"of the signal emission arrives inside the window (at least "
+                         f"{MIN_ACCEPTANCE:g} needed: events are drawn by rejection); the lag "
+                         "moves nearly all the signal out of the window: use a smaller lag or a "
+                         "wider window")
     w_s = card.signal_fraction
     num_candidates = _num_candidates(_class_bound(max_count, w_s), acceptance)
+    if num_candidates * num_realizations > MAX_BATCH_EVENTS:
+        raise ValueError(f"source {card.name}: {num_realizations} realisations need "
+                         f"{num_candidates} candidate draws each ({acceptance:.3g} of the signal "
+                         f"arrives inside the window), more than the {MAX_BATCH_EVENTS:.3g} one "
+                         "batch may hold; simulate fewer realisations per call")
     bg_sizes = tuple(_bucket(_class_bound(max_count, f) + 16) for f in
                      (b[1] for b in card.backgrounds))
 

@@ -78,6 +78,8 @@ CASES = [
      ["--lag", "finite"]),
     ("simulate-lag-word", lambda f, t: [*_simulate(t)[:6], "fast", "--out", str(t / "x.csv")],
      ["--lag"]),
+    ("simulate-lag-beyond-window", lambda f, t: [*_simulate(t)[:6], "1e5", "--out",
+                                                 str(t / "x.csv")], ["window"]),
     ("simulate-boost-zero", lambda f, t: _simulate(t, "--boost", "0"), ["--boost"]),
     ("simulate-boost-negative", lambda f, t: _simulate(t, "--boost", "-2"), ["--boost"]),
     ("simulate-boost-nan", lambda f, t: _simulate(t, "--boost", "nan"), ["--boost"]),
