@@ -58,12 +58,30 @@ Chunks, seeds and resuming
 --------------------------
 ``DIR/config.json`` holds the configuration and its hash; a run on a directory made by another
 configuration raises :class:`StudyConfigMismatch`, and every chunk file carries the hash too.
-A chunk file is written to a temporary file in its directory and moved into place with
-``os.replace``, so it is either complete or absent; a restarted run skips finished chunks. The
-seed of a grid chunk is a hash of (seed, source, statistics, injection, block), independent of
-the execution order; the last block simulates a full ``chunk_size`` and keeps the first rows
-(simulate's realisation i depends only on the key and i), so all blocks share compiled shapes.
-The results depend on ``chunk_size`` (it is part of the configuration).
+A ``config.json`` that cannot be read, or whose fields do not give its hash, is refused
+(:class:`StudyCorrupt`: it is what says which configuration made the chunks, so nothing is
+guessed). A chunk file is written to a temporary file in its directory and moved into place
+with ``os.replace``, so it is either complete or absent; a restarted run skips finished chunks,
+each read in full and checked first (a complete archive with its CRCs, the study's hash, every
+array of its stage with its shape): one that fails is named on stderr, moved aside into
+``chunks/<stage>/corrupt/<name>.<UTC time>`` (never deleted), recorded in the run's entry of
+``timings.json`` (``moved_aside``) and computed again — to the same numbers, since a chunk
+depends only on its key. The seed of a grid chunk is a hash of (seed, source, statistics,
+injection, block), independent of the execution order; the last block simulates a full
+``chunk_size`` and keeps the first rows (simulate's realisation i depends only on the key and
+i), so all blocks share compiled shapes. The results depend on ``chunk_size`` (it is part of
+the configuration).
+
+One run at a time: :func:`run_study` holds the advisory lock ``DIR/.lock``
+(:class:`~bayeslag.study.lock.RunLock`: created with ``O_EXCL``, JSON with pid, host, start
+time, command and configuration hash) from before it reads ``config.json`` to its end, Ctrl-C
+and errors included. A second run is refused with :class:`StudyLocked`, which names the holder;
+a lock whose process is gone (same host, pid not running) is taken over, one from another host
+never automatically.
+
+The configuration is validated when it is built (:class:`StudyConfigError` names the field;
+:func:`study_config` names it as the caller's option), before any folder is made; the bounds
+and their reasons are in :mod:`bayeslag.study.config`.
 
 Executors
 ---------
@@ -77,7 +95,8 @@ Submodules
 :mod:`~bayeslag.study.config` (:class:`StudyConfig`, constants, errors),
 :mod:`~bayeslag.study.specs` (chunk specifications and seeds), :mod:`~bayeslag.study.grids`
 (stage 1), :mod:`~bayeslag.study.analysis` (stage 2), :mod:`~bayeslag.study.store` (chunk files
-and the study directory), :mod:`~bayeslag.study.executors` (local and dask, progress),
+and the study directory), :mod:`~bayeslag.study.lock` (the directory's lock),
+:mod:`~bayeslag.study.executors` (local and dask, progress),
 :mod:`~bayeslag.study.runner` (:func:`run_study`) and :mod:`~bayeslag.study.tables`
 (:func:`aggregate`, :func:`write_tables`).
 """
@@ -89,10 +108,15 @@ from bayeslag.study.config import (
     PAPER_SOURCES,
     STUDY_FORMAT,
     StudyConfig,
+    StudyConfigError,
     StudyConfigMismatch,
+    StudyCorrupt,
     StudyIncomplete,
+    StudyLocked,
+    study_config,
 )
 from bayeslag.study.grids import chunk_events, grid_chunk, source_mu_grid
+from bayeslag.study.lock import RunLock
 from bayeslag.study.runner import run_study
 from bayeslag.study.specs import chunk_seed, chunk_specs
 from bayeslag.study.tables import StudyTables, aggregate, write_tables
@@ -102,9 +126,13 @@ __all__ = [
     "PAPER_MODELS",
     "PAPER_SOURCES",
     "STUDY_FORMAT",
+    "RunLock",
     "StudyConfig",
+    "StudyConfigError",
     "StudyConfigMismatch",
+    "StudyCorrupt",
     "StudyIncomplete",
+    "StudyLocked",
     "StudyTables",
     "aggregate",
     "analysis_chunk",
@@ -114,5 +142,6 @@ __all__ = [
     "grid_chunk",
     "run_study",
     "source_mu_grid",
+    "study_config",
     "write_tables",
 ]

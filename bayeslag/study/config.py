@@ -1,8 +1,36 @@
 """The study's configuration, the constants of its grids and the errors of a study directory.
 
 :class:`StudyConfig` (everything that determines its numbers, frozen and hashed into its
-directory), the constants of its grids and batches, the paper's sources and combinations, and
-the two errors of a study directory (:class:`StudyConfigMismatch`, :class:`StudyIncomplete`).
+directory; validated when built, before anything is written), the constants of its grids and
+batches, the paper's sources and combinations, the bounds of its fields (``MAX_*``) and the
+errors: :class:`StudyConfigError` (an invalid field, named), :class:`StudyConfigMismatch`,
+:class:`StudyCorrupt`, :class:`StudyLocked` (a study directory of another configuration, a file
+of it that cannot be read, a directory in use by another run) and :class:`StudyIncomplete`.
+
+Bounds
+------
+Every field is checked before a folder is created, so that a bad value fails at once with its
+name instead of hours later (or as a ``MemoryError``):
+
+* ``realizations`` ≤ :data:`MAX_REALIZATIONS` (100 000, 100 × the paper's 1000): the tables of
+  :func:`~bayeslag.study.aggregate` hold 22 float64 numbers per realisation for every dataset,
+  data group and card (and the 13 of the analysis chunks while they are built) — 22 kB per
+  realisation for the paper's full study (3 datasets × 7 groups × 6 cards), 2.2 GB at the
+  bound — and the study's run time grows in proportion (≈ 100 × the paper's hours);
+* at most :data:`MAX_BLOCKS` (10 000) chunks of ``chunk_size`` per dataset and source (the
+  paper: 20), so that the chunk specifications and files stay countable (10 000 × 4 sources ×
+  4 datasets = 160 000 grid files at the bound);
+* one chunk simulates ``chunk_size`` × ``boost`` × the largest source's events (17 bytes each:
+  time, energy, mask) at once: at most :data:`MAX_CHUNK_EVENTS` (10^8 events ≈ 1.7 GB; the
+  paper: 50 × 10 × 3500 = 1.75 × 10^6);
+* ``seed`` an integer in [0, 2^63) (a 63-bit PRNG seed, as the CLI's ``--seed``);
+* ``injected_lambda`` finite; ``boost`` and a numeric ``prior`` finite and positive;
+* ``H0`` in (0, :data:`MAX_H0`] km s^-1 Mpc^-1 (1000: > 10 × any measured value; beyond it the
+  Planck-scale lag and the κ_* integrals lose meaning), ``Om0`` in [0, 1];
+* ``grid_points`` in [8, :data:`MAX_GRID_POINTS`] (4097, 8 × the finest default; stage 1 costs
+  ∝ points × events), ``quadrature_points`` in [65, :data:`MAX_QUADRATURE_POINTS`] (65 537,
+  32 × the default);
+* models, sources and statistics known, without duplicates, at least one model and one source.
 """
 
 from __future__ import annotations
@@ -10,6 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -19,17 +48,29 @@ from bayeslag.physics import Cosmology, lambda_planck
 from bayeslag.sources import load_source
 
 __all__ = [
+    "ANALYSIS_QUANTITIES",
     "INNER_BATCH",
     "LAMBDA_GRID",
     "LAMBDA_SPAN",
+    "MAX_BLOCKS",
+    "MAX_CHUNK_EVENTS",
+    "MAX_GRID_POINTS",
+    "MAX_H0",
+    "MAX_QUADRATURE_POINTS",
+    "MAX_REALIZATIONS",
+    "MAX_SEED",
     "MU_SPAN",
     "PAPER_COMBINATIONS",
     "PAPER_SOURCES",
     "STUDY_FORMAT",
     "TAIL_LOG",
     "StudyConfig",
+    "StudyConfigError",
     "StudyConfigMismatch",
+    "StudyCorrupt",
     "StudyIncomplete",
+    "StudyLocked",
+    "study_config",
 ]
 
 
@@ -51,15 +92,171 @@ _GRID_COARSE = (65, 8.0)
 _GRID_FINE = (513, 6.0)
 LAMBDA_GRID = (129, 8.0)  # λ scan grid of combinations (study_limits' default)
 INNER_BATCH = 25  # realisations per compiled call in stage 1 (memory ~ batch × events)
+#: The quantities of an analysis chunk, each ``"<group>/<quantity>"`` (R, M) float64.
+ANALYSIS_QUANTITIES = ("lambda_min", "lambda_lim_low", "lambda_lim_high", "neg2logL_min",
+                       "at_edge", "post_lower95", "post_median", "post_upper95", "post_mean",
+                       "log_evidence", "quad_low", "quad_high", "quad_edge_density")
 TAIL_LOG = 30.0  # pass-2 region: posterior > e^-30 × its maximum
+
+
+#: Most realisations per source, statistics and injection (module docstring: memory, time).
+MAX_REALIZATIONS = 100_000
+#: Most chunks (blocks of ``chunk_size``) per dataset and source.
+MAX_BLOCKS = 10_000
+#: Most events one chunk simulates at once (chunk_size × boost × events of the largest source).
+MAX_CHUNK_EVENTS = 10**8
+#: Largest seed (seeds are integers in [0, MAX_SEED]: 63-bit PRNG seeds).
+MAX_SEED = 2**63 - 1
+#: Largest Hubble constant [km s^-1 Mpc^-1].
+MAX_H0 = 1000.0
+#: Most points of a μ grid (``grid_points``).
+MAX_GRID_POINTS = 4097
+#: Most nodes of a quadrature pass (``quadrature_points``).
+MAX_QUADRATURE_POINTS = 65_537
+
+
+class StudyConfigError(ValueError):
+    """An invalid field of a :class:`StudyConfig`; the message names the field.
+
+    Parameters
+    ----------
+    field : str
+        The field at fault (``realizations``, ``seed``, ...).
+    template : str
+        The message, with field names in braces (``"{realizations} must be ..."``) so that
+        :meth:`render` can name them as the caller knows them (e.g. CLI options).
+    **values : object
+        Other values the template refers to.
+    """
+
+    def __init__(self, field: str, template: str, /, **values: object) -> None:
+        self.field = field
+        self.template = template
+        self.values = values
+        self.names: dict[str, str] = {}
+        super().__init__(self.render())
+
+    def render(self, names: Mapping[str, str] | None = None) -> str:
+        """The message, each field named by ``names`` (e.g. ``{"chunk_size": "--chunk-size"}``).
+
+        Parameters
+        ----------
+        names : mapping of str to str, optional
+            What to call each field; fields not in it keep their own name.
+
+        Returns
+        -------
+        str
+            The message.
+        """
+        return self.template.format_map(_Names(names or {}, self.values))
+
+    def renamed(self, names: Mapping[str, str]) -> StudyConfigError:
+        """The same error, its message naming each field by ``names`` (see :meth:`render`).
+
+        Parameters
+        ----------
+        names : mapping of str to str
+            What to call each field.
+
+        Returns
+        -------
+        StudyConfigError
+            A new error of the same type (``str()`` of it is the renamed message).
+        """
+        err = type(self)(self.field, self.template, **self.values)
+        err.names = dict(names)
+        err.args = (err.render(err.names),)
+        return err
+
+    def __str__(self) -> str:
+        return self.render(self.names)
+
+
+class _UnknownName(StudyConfigError, KeyError):
+    """An unknown model or source (a KeyError too, as :func:`bayeslag.cards.load` raises)."""
+
+
+class _Names(dict):
+    def __init__(self, names: Mapping[str, str], values: Mapping[str, object]) -> None:
+        super().__init__(values)
+        self._names = names
+
+    def __missing__(self, key: str) -> str:
+        return self._names.get(key, key)
 
 
 class StudyConfigMismatch(ValueError):
     """A study directory (or chunk) made by another configuration."""
 
 
+class StudyCorrupt(ValueError):
+    """A file of a study directory that cannot be read (named in the message)."""
+
+
+class StudyLocked(ValueError):
+    """A study directory in use by another run (the message names the holder and the lock)."""
+
+
 class StudyIncomplete(RuntimeError):
     """Aggregating a study whose chunks are not all written."""
+
+
+def _integer(field: str, value: object, low: int, high: int, high_text: str | None = None
+             ) -> int:
+    """``value`` as an int in [low, high] (integral floats allowed), else StudyConfigError."""
+    ok = not isinstance(value, bool) and isinstance(value, numbers.Real)
+    if ok and not isinstance(value, numbers.Integral):
+        ok = math.isfinite(float(value)) and float(value).is_integer()
+    if not ok or not low <= int(value) <= high:  # type: ignore[call-overload]
+        raise StudyConfigError(field, f"{{{field}}} must be an integer from {{low}} "
+                               "to {high}, got {got!r}", low=low, high=high_text or high, got=value)
+    return int(value)  # type: ignore[call-overload]
+
+
+def _number(field: str, value: object, low: float = -math.inf, high: float = math.inf, *,
+            open_low: bool = False) -> float:
+    """``value`` as a finite float in [low, high] ((low, high] with ``open_low``)."""
+    ok = not isinstance(value, bool) and isinstance(value, numbers.Real)
+    x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    if ok and math.isfinite(x) and (x > low if open_low else x >= low) and x <= high:
+        return x
+    if math.isinf(low) and math.isinf(high):
+        what = "a finite number"
+    elif math.isinf(high):
+        what = f"a finite number {'>' if open_low else '≥'} {low:g}"
+    else:
+        what = f"a finite number in {'(' if open_low else '['}{low:g}, {high:g}]"
+    raise StudyConfigError(field, f"{{{field}}} must be {what}, got {{got!r}}", got=value)
+
+
+def _names(field: str, value: object) -> tuple[str, ...]:
+    """A field of names (a string or a sequence of strings) as a tuple of str."""
+    if isinstance(value, str):
+        return (value,)
+    try:
+        out = tuple(value)  # type: ignore[call-overload]
+    except TypeError:
+        raise StudyConfigError(field, f"{{{field}}} must be a list of names, got {{got!r}}",
+                               got=value) from None
+    bad = [v for v in out if not isinstance(v, str) or not v.strip()]
+    if bad:
+        raise StudyConfigError(field, f"{{{field}}} must be a list of names, got {{got!r}}",
+                               got=list(out))
+    return out
+
+
+def _load_named(field: str, kind: str, names: tuple[str, ...]) -> list[Any]:
+    """The cards of ``names`` (``kind``: "model" or "source"); an unknown one is named."""
+    loader = load if kind == "model" else load_source
+    out = []
+    for n in names:
+        try:
+            out.append(loader(n))
+        except KeyError as exc:
+            text = str(exc.args[0]) if exc.args else f"unknown {kind} {n!r}"
+            raise _UnknownName(field, f"{{{field}}}: {{text}}", text=text) from None
+    return out
 
 
 def _as_tuple(x: Any) -> tuple:
@@ -129,76 +326,108 @@ class StudyConfig:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         for name in ("statistics", "models", "sources", "injected_statistics"):
-            set_(self, name, _as_tuple(getattr(self, name)))
-        if isinstance(self.realizations, bool) or int(self.realizations) != self.realizations \
-                or self.realizations < 1:
-            raise ValueError(f"realizations must be a positive integer, got "
-                             f"{self.realizations!r}")
-        if isinstance(self.chunk_size, bool) or int(self.chunk_size) != self.chunk_size \
-                or self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be a positive integer, got {self.chunk_size!r}")
-        set_(self, "realizations", int(self.realizations))
-        set_(self, "chunk_size", int(self.chunk_size))
-        set_(self, "seed", int(self.seed))
+            set_(self, name, _names(name, getattr(self, name)))
+        set_(self, "realizations", _integer("realizations", self.realizations, 1,
+                                            MAX_REALIZATIONS))
+        set_(self, "chunk_size", _integer("chunk_size", self.chunk_size, 1, MAX_REALIZATIONS))
+        set_(self, "seed", _integer("seed", self.seed, 0, MAX_SEED, "2**63 - 1"))
+        blocks = -(-self.realizations // self.chunk_size)
+        if blocks > MAX_BLOCKS:
+            raise StudyConfigError(
+                "chunk_size", "{chunk_size} = {chunk} cuts {realizations} = {r} into {blocks} "
+                "chunks per source, more than {most}; use a {chunk_size} of at least {least}",
+                chunk=self.chunk_size, r=self.realizations, blocks=blocks, most=MAX_BLOCKS,
+                least=-(-self.realizations // MAX_BLOCKS))
         for name in ("statistics", "injected_statistics"):
             bad = [s for s in getattr(self, name) if s not in _STATISTICS]
             if bad:
-                raise ValueError(f"{name}: unknown statistics {bad}; expected "
-                                 f"{list(_STATISTICS)}")
+                raise StudyConfigError(name, f"{{{name}}}: unknown statistics {{bad}}; "
+                                       "expected {expected}", bad=bad, expected=list(_STATISTICS))
         if not self.statistics and not self.injected_statistics:
-            raise ValueError("nothing to do: statistics and injected_statistics are both empty")
-        if not self.sources or not self.models:
-            raise ValueError("a study needs at least one source and one model")
+            raise StudyConfigError("statistics", "nothing to do: {statistics} and "
+                                   "{injected_statistics} are both empty")
+        for name, kind in (("models", "model"), ("sources", "source")):
+            if not getattr(self, name):
+                raise StudyConfigError(name, f"{{{name}}}: a study needs at least one {kind}")
         for name in ("statistics", "models", "sources", "injected_statistics"):
             values = getattr(self, name)
             if len(set(values)) != len(values):
-                raise ValueError(f"{name} contains duplicates: {list(values)}")
-        cards = [load(m) for m in (*self.models, self.injected_model)]  # KeyError if unknown
-        set_(self, "models", tuple(c.name for c in cards[:-1]))
-        set_(self, "injected_model", cards[-1].name)
-        if len({c.order for c in cards[:-1]}) != 1:
-            raise ValueError("all models of a study must share one order")
-        set_(self, "sources", tuple(load_source(s).name for s in self.sources))
+                raise StudyConfigError(name, f"{{{name}}} contains duplicates: {{values}}",
+                                       values=list(values))
+        if not isinstance(self.injected_model, str):
+            raise StudyConfigError("injected_model", "{injected_model} must be a card name, "
+                                   "got {got!r}", got=self.injected_model)
+        cards = _load_named("models", "model", self.models)
+        (injected,) = _load_named("injected_model", "model", (self.injected_model,))
+        set_(self, "models", tuple(c.name for c in cards))
+        set_(self, "injected_model", injected.name)
+        if len(set(self.models)) != len(self.models):
+            raise StudyConfigError("models", "{models} name one card twice: {values}",
+                                   values=list(self.models))
+        if len({c.order for c in cards}) != 1:
+            raise StudyConfigError("models", "{models}: all models of a study must share one "
+                                   "order, got {orders}",
+                                   orders={c.name: c.order for c in cards})
+        source_cards = _load_named("sources", "source", self.sources)
+        set_(self, "sources", tuple(c.name for c in source_cards))
+        if len(set(self.sources)) != len(self.sources):
+            raise StudyConfigError("sources", "{sources} name one source twice: {values}",
+                                   values=list(self.sources))
         if self.reference_model not in self.models:
-            raise ValueError(f"reference_model {self.reference_model!r} is not among the "
-                             f"models {list(self.models)}")
-        if not (isinstance(self.boost, int | float) and math.isfinite(self.boost)
-                and self.boost > 0):
-            raise ValueError(f"boost must be a positive number, got {self.boost!r}")
-        set_(self, "boost", float(self.boost))
+            raise StudyConfigError("reference_model", "{reference_model} {ref!r} is not among "
+                                   "the {models} {values}", ref=self.reference_model,
+                                   values=list(self.models))
+        set_(self, "boost", _number("boost", self.boost, 0.0, open_low=True))
+        boosted = "boosted" in (*self.statistics, *self.injected_statistics)
+        events = max(c.num_events for c in source_cards) * (max(1.0, self.boost) if boosted
+                                                             else 1.0)
+        if self.chunk_size * events > MAX_CHUNK_EVENTS:
+            raise StudyConfigError(
+                "chunk_size", "{chunk_size} = {chunk} would simulate {n:.3g} events in one "
+                "chunk ({chunk_size} × {boost} × {events:g} events of the largest source), "
+                "more than {most:.3g}; use a smaller {chunk_size}", chunk=self.chunk_size,
+                n=self.chunk_size * events, events=events, most=float(MAX_CHUNK_EVENTS))
         if self.prior != "default":
-            if isinstance(self.prior, str) or not (math.isfinite(float(self.prior))
-                                                   and float(self.prior) > 0):
-                raise ValueError(f"prior must be 'default' or a positive half-width in "
-                                 f"s TeV^-I, got {self.prior!r}")
-            set_(self, "prior", float(self.prior))
+            if isinstance(self.prior, str):
+                raise StudyConfigError("prior", "{prior} must be 'default' or a positive "
+                                       "half-width in s TeV^-I, got {got!r}", got=self.prior)
+            set_(self, "prior", _number("prior", self.prior, 0.0, open_low=True))
         if self.injected_lambda is not None:
-            set_(self, "injected_lambda", float(self.injected_lambda))
-        if self.grid_points is not None and (int(self.grid_points) < 8):
-            raise ValueError(f"grid_points must be ≥ 8, got {self.grid_points!r}")
-        if int(self.quadrature_points) < 65:
-            raise ValueError(f"quadrature_points must be ≥ 65, got {self.quadrature_points!r}")
+            set_(self, "injected_lambda", _number("injected_lambda", self.injected_lambda))
+        if self.grid_points is not None:
+            set_(self, "grid_points", _integer("grid_points", self.grid_points, 8,
+                                               MAX_GRID_POINTS))
+        set_(self, "quadrature_points", _integer("quadrature_points", self.quadrature_points,
+                                                 65, MAX_QUADRATURE_POINTS))
         if self.mode not in ("fixed", "poisson"):
-            raise ValueError(f"mode must be 'fixed' or 'poisson', got {self.mode!r}")
-        set_(self, "H0", float(self.H0))
-        set_(self, "Om0", float(self.Om0))
-        Cosmology.flat(self.H0, self.Om0)  # validates
+            raise StudyConfigError("mode", "{mode} must be 'fixed' or 'poisson', got {got!r}",
+                                   got=self.mode)
+        set_(self, "H0", _number("H0", self.H0, 0.0, MAX_H0, open_low=True))
+        set_(self, "Om0", _number("Om0", self.Om0, 0.0, 1.0))
+        Cosmology.flat(self.H0, self.Om0)  # validates the rest
         combos: list[tuple[str, tuple[str, ...]]]
         if self.combinations is None:
             combos = [(n, s) for n, s in PAPER_COMBINATIONS if set(s) <= set(self.sources)]
             if len(self.sources) > 1:
                 combos.append(("all", self.sources))
         else:
-            combos = [(str(n), tuple(load_source(x).name for x in _as_tuple(s)))
-                      for n, s in self.combinations]
+            try:
+                combos = [(str(n), tuple(c.name for c in _load_named(
+                    "combinations", "source", _names("combinations", s))))
+                          for n, s in self.combinations]
+            except (TypeError, ValueError) as exc:
+                if isinstance(exc, StudyConfigError):
+                    raise
+                raise StudyConfigError("combinations", "{combinations} must be pairs (name, "
+                                       "sources), got {got!r}", got=self.combinations) from None
             for n, s in combos:
                 if not set(s) <= set(self.sources) or len(s) < 2:
-                    raise ValueError(f"combination {n!r}: needs ≥ 2 of the study's sources, "
-                                     f"got {list(s)}")
+                    raise StudyConfigError("combinations", "combination {n!r}: needs ≥ 2 of "
+                                           "the study's {sources}, got {got}", n=n, got=list(s))
         names = [n for n, _ in combos]
         if len(set(names)) != len(names) or set(names) & set(self.sources):
-            raise ValueError(f"combination names must be unique and differ from source names, "
-                             f"got {names}")
+            raise StudyConfigError("combinations", "combination names must be unique and "
+                                   "differ from source names, got {got}", got=names)
         set_(self, "combinations", tuple((n, tuple(s)) for n, s in combos))
 
     # -- derived ---------------------------------------------------------------------------
@@ -272,8 +501,17 @@ class StudyConfig:
         """
         fields_ = {k: v for k, v in data.items()
                    if k not in ("lambda_injected", "format", "inner_batch", "hash")}
-        if "combinations" in fields_:
-            fields_["combinations"] = tuple((n, tuple(s)) for n, s in fields_["combinations"])
+        unknown = sorted(set(fields_) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise StudyConfigError(unknown[0], "unknown fields {got}", got=unknown)
+        if fields_.get("combinations") is not None:
+            try:
+                fields_["combinations"] = tuple((n, tuple(s)) for n, s in
+                                                fields_["combinations"])
+            except (TypeError, ValueError):
+                raise StudyConfigError("combinations", "{combinations} must be pairs (name, "
+                                       "sources), got {got!r}",
+                                       got=fields_["combinations"]) from None
         return cls(**fields_)
 
     @property
@@ -281,3 +519,36 @@ class StudyConfig:
         """SHA-256 (16 hex digits) of :meth:`to_dict` as canonical JSON."""
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def study_config(names: Mapping[str, str] | None = None, /, **fields: Any) -> StudyConfig:
+    """A validated :class:`StudyConfig` whose errors name the fields as the caller knows them.
+
+    For a front end that validates its options before any work: the CLI passes the option of
+    each field (``{"chunk_size": "--chunk-size", ...}``) and gets messages such as
+    ``--chunk-size must be an integer from 1 to 100000, got 0``.
+
+    Parameters
+    ----------
+    names : mapping of str to str, optional
+        What to call each field in messages (fields not in it keep their own name).
+    **fields : object
+        The fields of :class:`StudyConfig`.
+
+    Returns
+    -------
+    StudyConfig
+        The configuration.
+
+    Raises
+    ------
+    StudyConfigError
+        A field is invalid (the message names it through ``names``; ``field`` is its own name).
+        An unknown model or source is also a ``KeyError``.
+    """
+    try:
+        return StudyConfig(**fields)
+    except StudyConfigError as exc:
+        if not names:
+            raise
+        raise exc.renamed(names) from None

@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,9 +19,9 @@ import numpy as np
 
 from bayeslag._internal.jsonio import atomic_open, atomic_savez, atomic_write_text, to_plain
 from bayeslag.physics import PLANCK_ENERGY_GEV, scale_from_lambda
-from bayeslag.study.config import StudyConfig, StudyConfigMismatch, StudyIncomplete
+from bayeslag.study.config import StudyConfig, StudyIncomplete
 from bayeslag.study.specs import analysis_key, kappas
-from bayeslag.study.store import chunk_path, load_chunk
+from bayeslag.study.store import chunk_layout, chunk_path, load_chunk, stored_config
 
 __all__ = ["StudyTables", "aggregate", "write_tables"]
 
@@ -74,15 +73,18 @@ def _scale(lam: np.ndarray, positive: bool, order: int, H0: float) -> np.ndarray
     return np.where(ok, np.asarray(scale_from_lambda(jnp.asarray(safe), order, H0)), np.nan)
 
 
-def _load_all(out: Path, config: StudyConfig, stage: str, keys: Sequence[str]
+def _load_all(out: Path, config: StudyConfig, stat: str, inj: str
               ) -> list[dict[str, np.ndarray]]:
-    paths = [chunk_path(out, stage, k) for k in keys]
+    """The analysis chunks of one dataset, in block order, each checked (StudyCorrupt)."""
+    blocks = range(config.num_blocks)
+    paths = [chunk_path(out, "analysis", analysis_key(stat, inj, b)) for b in blocks]
     missing = [p for p in paths if not p.exists()]
     if missing:
-        raise StudyIncomplete(f"{len(missing)} of {len(paths)} {stage} chunks missing in {out} "
-                              f"(first: {missing[0].name}); run run_study with the same "
+        raise StudyIncomplete(f"{len(missing)} of {len(paths)} analysis chunks missing in "
+                              f"{out} (first: {missing[0].name}); run run_study with the same "
                               "configuration to finish it")
-    return [load_chunk(p, config.hash) for p in paths]
+    return [load_chunk(p, config.hash, chunk_layout(config, "analysis", {"block": b}))
+            for p, b in zip(paths, blocks, strict=True)]
 
 
 def aggregate(out_dir: str | Path) -> StudyTables:
@@ -108,11 +110,7 @@ def aggregate(out_dir: str | Path) -> StudyTables:
     cfg_path = out / "config.json"
     if not cfg_path.exists():
         raise FileNotFoundError(f"{cfg_path} not found: not a study directory")
-    stored = json.loads(cfg_path.read_text(encoding="utf-8"))
-    config = StudyConfig.from_dict(stored)
-    if config.hash != stored.get("hash"):
-        raise StudyConfigMismatch(f"{cfg_path}: stored hash {stored.get('hash')} does not match "
-                                  f"its configuration ({config.hash})")
+    config = stored_config(cfg_path)
     order, H0 = config.order, config.H0
     models = list(config.models)
     ref = models.index(config.reference_model)
@@ -120,8 +118,7 @@ def aggregate(out_dir: str | Path) -> StudyTables:
     rows: list[dict[str, Any]] = []
     per: dict[str, np.ndarray] = {}
     for stat, inj in config.datasets:
-        chunks = _load_all(out, config, "analysis",
-                           [analysis_key(stat, inj, b) for b in range(config.num_blocks)])
+        chunks = _load_all(out, config, stat, inj)
         for name, members in config.groups:
             res = {q: np.concatenate([c[f"{name}/{q}"] for c in chunks])
                    for q in ("lambda_min", "lambda_lim_low", "lambda_lim_high", "neg2logL_min",

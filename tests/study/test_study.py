@@ -1,5 +1,6 @@
 """Tests of the study runner (bayeslag.study): determinism, resume after a kill, the dask
-executor, configuration mismatches and the accuracy of the quadrature posteriors.
+executor, configuration mismatches, the validation of configurations, the directory's lock,
+the recovery of unreadable chunks and the accuracy of the quadrature posteriors.
 
 The tiny study below (4 realisations in chunks of 2, Mkn 501 and GRB 090510 boosted ×10, JP and
 DSR2, no lag and the JP Planck-scale lag) runs once per module; the other tests reuse it.
@@ -9,11 +10,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -28,16 +32,23 @@ from bayeslag.cards import load
 from bayeslag.likelihood import EventData, profile_function
 from bayeslag.sources import load_source
 from bayeslag.study import (
+    RunLock,
     StudyConfig,
+    StudyConfigError,
     StudyConfigMismatch,
+    StudyCorrupt,
     StudyIncomplete,
+    StudyLocked,
     aggregate,
     chunk_events,
     chunk_seed,
     chunk_specs,
     run_study,
+    study_config,
     write_tables,
 )
+from bayeslag.study.config import ANALYSIS_QUANTITIES
+from bayeslag.study.store import chunk_layout, chunk_path, chunk_problem
 
 from conftest import GRB, MKN, REPO_ROOT
 
@@ -106,17 +117,92 @@ def test_config_hash_round_trip_and_seeds():
     assert len({g["seed"] for g in grid_specs}) == len(grid_specs)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"statistics": ("huge",)}, "unknown statistics"),
-    ({"reference_model": "SpaM"}, "reference_model"),
-    ({"realizations": 0}, "realizations"),
-    ({"prior": -1.0}, "prior"),
-    ({"combinations": (("x", ("grb090510_lat",)),)}, "combination"),
+@pytest.mark.parametrize("kwargs, field, match", [
+    ({"statistics": ("huge",)}, "statistics", "unknown statistics"),
+    ({"reference_model": "SpaM"}, "reference_model", "reference_model"),
+    ({"realizations": 0}, "realizations", "realizations must be an integer from 1 to 100000"),
+    ({"realizations": -1}, "realizations", "realizations"),
+    ({"realizations": 10**9}, "realizations", "from 1 to 100000, got 1000000000"),
+    ({"realizations": 2.5}, "realizations", "realizations"),
+    ({"realizations": "4"}, "realizations", "realizations"),
+    ({"realizations": True}, "realizations", "realizations"),
+    ({"chunk_size": 0}, "chunk_size", "chunk_size"),
+    ({"realizations": 100_000, "chunk_size": 1}, "chunk_size", "100000 chunks per source"),
+    ({"chunk_size": 7000}, "chunk_size", r"1.04e\+08 events in one chunk"),
+    ({"seed": -1}, "seed", r"seed must be an integer from 0 to 2\*\*63 - 1, got -1"),
+    ({"seed": 2**63}, "seed", "seed"),
+    ({"seed": 2**70}, "seed", "seed"),
+    ({"seed": 1.5}, "seed", "seed"),
+    ({"injected_lambda": math.nan}, "injected_lambda", "injected_lambda must be a finite"),
+    ({"injected_lambda": math.inf}, "injected_lambda", "injected_lambda"),
+    ({"injected_lambda": "34"}, "injected_lambda", "injected_lambda"),
+    ({"boost": 0.0}, "boost", "boost"),
+    ({"boost": math.nan}, "boost", "boost"),
+    ({"prior": -1.0}, "prior", "prior"),
+    ({"prior": math.inf}, "prior", "prior"),
+    ({"prior": "wide"}, "prior", "prior"),
+    ({"H0": -5.0}, "H0", r"H0 must be a finite number in \(0, 1000\]"),
+    ({"H0": math.nan}, "H0", "H0"),
+    ({"H0": 1e6}, "H0", "H0"),
+    ({"Om0": 2.0}, "Om0", "Om0"),
+    ({"Om0": math.nan}, "Om0", "Om0"),
+    ({"models": ()}, "models", "at least one model"),
+    ({"sources": ()}, "sources", "at least one source"),
+    ({"models": ("JP", "JP")}, "models", "duplicates"),
+    ({"models": ("JP", 3)}, "models", "list of names"),
+    ({"models": ("JP", "JP2")}, "models", "share one order"),
+    ({"statistics": (), "injected_statistics": ()}, "statistics", "nothing to do"),
+    ({"grid_points": 4}, "grid_points", "grid_points"),
+    ({"grid_points": 10**6}, "grid_points", "grid_points"),
+    ({"quadrature_points": 10**7}, "quadrature_points", "quadrature_points"),
+    ({"mode": "exact"}, "mode", "mode"),
+    ({"combinations": (("x", ("grb090510_lat",)),)}, "combinations", "combination"),
+    ({"combinations": 5}, "combinations", "combinations"),
 ])
-def test_config_rejects_bad_values(kwargs, match):
+def test_config_rejects_bad_values(kwargs, field, match):
+    """Every invalid field is a StudyConfigError (a ValueError) naming it, raised when the
+    configuration is built, before any folder exists."""
     base = {"realizations": 4, "chunk_size": 2, "sources": SOURCES, "models": ("JP", "DSR2")}
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(StudyConfigError, match=match) as info:
         StudyConfig(**{**base, **kwargs})
+    assert info.value.field == field
+    assert isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"models": ("JP", "JP3")}, "models"),
+    ({"sources": ("grb090510_lat", "nowhere")}, "sources"),
+    ({"injected_model": "JP3"}, "injected_model"),
+])
+def test_unknown_names_are_named(kwargs, field):
+    """An unknown card is a StudyConfigError naming the field and, as before, a KeyError."""
+    with pytest.raises(StudyConfigError, match=f"{field}: unknown") as info:
+        StudyConfig(**{"realizations": 4, "chunk_size": 2, **kwargs})
+    assert isinstance(info.value, KeyError) and info.value.field == field
+    assert "available" in str(info.value) and not str(info.value).startswith("'")
+
+
+def test_study_config_names_the_callers_options():
+    """study_config renders the message with the caller's names (the CLI's options); the
+    validation of the fields and the hash of a valid configuration are unchanged."""
+    flags = {"realizations": "--realizations", "chunk_size": "--chunk-size", "seed": "--seed",
+             "injected_lambda": "--injected-lambda", "models": "--models"}
+    with pytest.raises(StudyConfigError) as info:
+        study_config(flags, realizations=0)
+    assert str(info.value) == "--realizations must be an integer from 1 to 100000, got 0"
+    assert info.value.field == "realizations"
+    with pytest.raises(StudyConfigError, match=r"^--chunk-size = 1 cuts --realizations = "):
+        study_config(flags, realizations=100_000, chunk_size=1)
+    with pytest.raises(KeyError, match="--models: unknown model 'JP3'"):
+        study_config(flags, models=("JP", "JP3"))
+    with pytest.raises(StudyConfigError, match=r"^boost must"):  # no name given: its own
+        study_config(flags, boost=-1.0)
+    assert study_config(flags, **{k: getattr(CONFIG, k) for k in (
+        "realizations", "chunk_size", "statistics", "injected_statistics", "sources", "models",
+        "seed")}).hash == CONFIG.hash
+    # the hashes of existing study folders stay valid (config.json of earlier runs)
+    assert StudyConfig().hash == "c0477afcbdbad4a1"
+    assert CONFIG.hash == "c4943e3f0d3d3014"
 
 
 def test_unknown_model_lists_available():
@@ -247,6 +333,284 @@ def test_write_tables(reference, tmp_path):
     assert len(lines) == 1 + len(tab.rows)
     with np.load(paths[2]) as z:
         assert set(z.files) == set(tab.per_realization)
+
+
+# ----------------------------------------------------------------------------------------------
+# the directory's lock
+
+
+def _dead_pid() -> int:
+    """The pid of a process of this host that has exited and been reaped."""
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def _plant_lock(folder: Path, **fields) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    record = {"format": 1, "pid": os.getpid(), "host": socket.gethostname(),
+              "started": "2026-07-01T12:00:00Z", "process_start": None,
+              "config_hash": "0123456789abcdef", "token": "planted", **fields}
+    path = folder / ".lock"
+    path.write_text(json.dumps(record) + "\n")
+    return path
+
+
+def test_lock_is_exclusive_and_released(tmp_path):
+    """The lock file holds pid, host, start, command and hash; a second taker is refused with
+    a message naming the folder, the holder and the file; the lock goes at the end, also when
+    the block raises."""
+    lock = RunLock(tmp_path, "c0477afcbdbad4a1").acquire()
+    record = json.loads((tmp_path / ".lock").read_text())
+    assert record["pid"] == os.getpid() and record["host"] == socket.gethostname()
+    assert record["config_hash"] == "c0477afcbdbad4a1" and record["started"].endswith("Z")
+    assert record["command"] and record["token"]
+    with pytest.raises(StudyLocked) as info:
+        RunLock(tmp_path).acquire()
+    msg = str(info.value)
+    assert msg.startswith(f"{tmp_path} is in use by pid {os.getpid()} on host "
+                          f"{socket.gethostname()} since {record['started']}")
+    assert f"wait for it to finish, or remove {tmp_path / '.lock'} if that process is gone" \
+        in msg
+    assert isinstance(info.value, ValueError)
+    lock.release()
+    assert not (tmp_path / ".lock").exists()
+    with pytest.raises(KeyError), RunLock(tmp_path):
+        assert (tmp_path / ".lock").exists()
+        raise KeyError("boom")
+    assert not (tmp_path / ".lock").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_stale_locks_are_taken_over(tmp_path):
+    """Taken over: a dead pid of this host, a zombie, a pid reused by another process (its
+    start time differs). Refused: a live holder, another host's lock, an unreadable lock."""
+    from bayeslag.study import lock as lock_module
+
+    dead = _dead_pid()
+    _plant_lock(tmp_path, pid=dead)
+    with RunLock(tmp_path) as lock:
+        assert lock.taken_over["pid"] == dead
+        assert "no longer running" in lock.taken_over["reason"]
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    try:
+        deadline = time.monotonic() + 30
+        while lock_module._process_state(zombie.pid) not in ("Z", "X", None):
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        _plant_lock(tmp_path, pid=zombie.pid)
+        with RunLock(tmp_path) as lock:
+            assert lock.taken_over["pid"] == zombie.pid
+    finally:
+        zombie.wait()
+    start = lock_module._process_start(os.getpid())
+    if start is not None:  # /proc: a recycled pid is told from its first owner
+        _plant_lock(tmp_path, pid=os.getpid(), process_start=start - 1)
+        with RunLock(tmp_path) as lock:
+            assert lock.taken_over["pid"] == os.getpid()
+    _plant_lock(tmp_path, pid=os.getpid(), process_start=start)
+    with pytest.raises(StudyLocked, match=f"in use by pid {os.getpid()}"):
+        RunLock(tmp_path).acquire()
+    _plant_lock(tmp_path, pid=dead, host="elsewhere.invalid")
+    with pytest.raises(StudyLocked) as info:
+        RunLock(tmp_path).acquire()
+    assert f"pid {dead} on host elsewhere.invalid" in str(info.value)
+    assert "a lock from another host is not judged stale automatically" in str(info.value)
+    assert f"remove {tmp_path / '.lock'} if no process on elsewhere.invalid" in str(info.value)
+    (tmp_path / ".lock").write_text("{not json")
+    lock_module_wait = lock_module._UNREADABLE_WAIT_S
+    try:
+        lock_module._UNREADABLE_WAIT_S = 0.1
+        with pytest.raises(StudyLocked, match=r"cannot be read .*remove it if no run"):
+            RunLock(tmp_path).acquire()
+    finally:
+        lock_module._UNREADABLE_WAIT_S = lock_module_wait
+    assert (tmp_path / ".lock").read_text() == "{not json"  # refused locks are left alone
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock"]
+
+
+@pytest.mark.parametrize("stale", [False, True], ids=["free", "stale"])
+def test_lock_races_have_one_winner(tmp_path, stale):
+    """Eight takers released together (on a free folder, or on a stale lock that all of them
+    judge stale): exactly one holds the lock, every other is refused, 20 times over."""
+    for trial in range(20):
+        folder = tmp_path / f"t{trial}"
+        if stale:
+            _plant_lock(folder, pid=_dead_pid())
+        else:
+            folder.mkdir()
+        barrier = threading.Barrier(8)
+        won, refused = [], []
+
+        def take(barrier=barrier, folder=folder, won=won, refused=refused):
+            lock = RunLock(folder)
+            barrier.wait()
+            try:
+                lock.acquire()
+            except StudyLocked:
+                refused.append(1)
+            else:
+                won.append(lock)
+
+        threads = [threading.Thread(target=take) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert len(won) == 1 and len(refused) == 7, (trial, len(won), len(refused))
+        assert json.loads((folder / ".lock").read_text())["token"] == won[0]._token
+        won[0].release()
+        assert sorted(p.name for p in folder.iterdir()) == []
+
+
+def test_run_study_takes_the_lock_before_the_configuration(reference, tmp_path):
+    """A locked study directory is refused before its config.json is read or written: a
+    second run learns that the folder is busy, not that it holds another configuration,
+    and nothing in it changes."""
+    d = tmp_path / "busy"
+    shutil.copytree(reference[0], d)
+    other = StudyConfig.from_dict({**CONFIG.to_dict(), "seed": 12})
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        _plant_lock(d, pid=holder.pid, process_start=None)
+        before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
+        for cfg in (other, CONFIG):
+            with pytest.raises(StudyLocked, match=f"in use by pid {holder.pid}"):
+                run_study(cfg, d, progress=False)
+        assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
+    finally:
+        holder.kill()
+        holder.wait()
+    run_study(CONFIG, d, progress=False)  # the holder is gone: taken over
+    runs = json.loads((d / "timings.json").read_text())["runs"]
+    assert runs[-1]["lock_taken_over"]["pid"] == holder.pid
+    assert not (d / ".lock").exists()
+
+
+# ----------------------------------------------------------------------------------------------
+# unreadable files of a study directory
+
+
+def _damage(path: Path, how: str) -> None:
+    raw = path.read_bytes()
+    if how == "truncated":
+        path.write_bytes(raw[: len(raw) // 2])
+    elif how == "empty":
+        path.write_bytes(b"")
+    elif how == "bit-flip":  # inside an array's data: only the CRC-32 tells
+        i = len(raw) // 2
+        path.write_bytes(raw[:i] + bytes([raw[i] ^ 0x10]) + raw[i + 1:])
+    elif how == "missing-array":
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files if k not in ("values", "all/post_median")}
+        with open(path, "wb") as fh:
+            np.savez(fh, **data)
+    elif how == "wrong-shape":
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+        key = "values" if "values" in data else "all/post_median"
+        data[key] = data[key][:1]
+        with open(path, "wb") as fh:
+            np.savez(fh, **data)
+    else:
+        raise AssertionError(how)
+
+
+def test_every_chunk_of_a_run_is_sound(reference):
+    """The reference run's chunks pass the checks of a resumed run, and the analysis chunks
+    hold exactly the quantities of ANALYSIS_QUANTITIES for every group."""
+    d, _ = reference
+    grid_specs, analysis_specs = chunk_specs(CONFIG)
+    for stage, specs in (("grid", grid_specs), ("analysis", analysis_specs)):
+        for s in specs:
+            p = chunk_path(d, stage, s["key"])
+            assert chunk_problem(p, CONFIG.hash, chunk_layout(CONFIG, stage, s)) is None
+            with np.load(p) as z:
+                assert set(z.files) == set(chunk_layout(CONFIG, stage, s)), p
+    assert {k.split("/", 1)[1] for k in chunk_layout(CONFIG, "analysis", {"block": 0})
+            if "/" in k} == set(ANALYSIS_QUANTITIES)
+
+
+@pytest.mark.parametrize("stage, how", [
+    ("grid", "truncated"), ("grid", "bit-flip"), ("grid", "missing-array"),
+    ("analysis", "empty"), ("analysis", "wrong-shape"),
+])
+def test_unreadable_chunks_are_moved_aside_and_recomputed(reference, tmp_path, stage, how):
+    """A damaged finished chunk is named, moved into chunks/<stage>/corrupt/ (never deleted),
+    recorded in timings.json and computed again: the same arrays, the same tables. A readable
+    chunk of another configuration is refused instead, and nothing is moved."""
+    d_ref, tab_ref = reference
+    d = tmp_path / "damaged"
+    shutil.copytree(d_ref, d)
+    victim = sorted((d / "chunks" / stage).glob("*.npz"))[-1]
+    _damage(victim, how)
+    damaged = victim.read_bytes()
+    if stage == "analysis":  # aggregate reads the analysis chunks: it names the damaged one
+        with pytest.raises(StudyCorrupt, match=f"{victim.name} cannot be read"):
+            aggregate(d)
+    lines: list[str] = []
+    run_study(CONFIG, d, progress=False, log=lines.append)
+    assert len(lines) == 1 and str(victim) in lines[0] and "moved it to" in lines[0], lines
+    (aside,) = (d / "chunks" / stage / "corrupt").iterdir()
+    assert aside.name.startswith(victim.name + ".") and aside.read_bytes() == damaged
+    assert str(aside) in lines[0]
+    run = json.loads((d / "timings.json").read_text())["runs"][-1]
+    assert run["moved_aside"] == [{"chunk": str(victim.relative_to(d)),
+                                   "moved_to": str(aside.relative_to(d)),
+                                   "reason": run["moved_aside"][0]["reason"]}]
+    assert run["grid_chunks" if stage == "grid" else "analysis_chunks"] == 1
+    with np.load(victim) as a, np.load(d_ref / victim.relative_to(d)) as b:
+        assert a.files == b.files
+        for k in a.files:
+            if k != "seconds":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    _assert_tables_equal(tab_ref, aggregate(d))
+    # beside a chunk of another configuration, nothing is moved: the run is refused first
+    mixed = tmp_path / "mixed"
+    shutil.copytree(d_ref, mixed)
+    (mixed / "config.json").unlink()
+    _damage(mixed / victim.relative_to(d), how)
+    other = StudyConfig.from_dict({**CONFIG.to_dict(), "seed": 12})
+    with pytest.raises(StudyConfigMismatch, match="made by configuration"):
+        run_study(other, mixed, progress=False)
+    assert (mixed / victim.relative_to(d)).read_bytes() == damaged
+    assert not list(mixed.glob("chunks/*/corrupt"))
+
+
+@pytest.mark.parametrize("how", ["truncated", "not-an-object", "edited", "other-format"])
+def test_a_damaged_config_json_is_refused(reference, tmp_path, how):
+    """config.json says which configuration made the chunks: when it cannot be read, or its
+    fields do not give its hash, the run is refused with a message naming it — no guess,
+    nothing changed."""
+    d = tmp_path / "cfg"
+    shutil.copytree(reference[0], d)
+    path = d / "config.json"
+    doc = json.loads(path.read_text())
+    text = {"truncated": path.read_text()[:40], "not-an-object": "[1, 2]\n",
+            "edited": json.dumps({**doc, "seed": 12}),
+            "other-format": json.dumps({**doc, "format": 99})}[how]
+    path.write_text(text)
+    before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
+    error = StudyConfigMismatch if how == "other-format" else StudyCorrupt
+    with pytest.raises(error, match=r"config\.json cannot be read|format 99") as info:
+        run_study(CONFIG, d, progress=False)
+    assert str(path) in str(info.value) or str(d) in str(info.value)
+    assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
+    if how != "other-format":
+        with pytest.raises(StudyCorrupt, match=r"config\.json cannot be read"):
+            aggregate(d)
+
+
+def test_a_damaged_timings_json_is_moved_aside(reference, tmp_path):
+    d = tmp_path / "timings"
+    shutil.copytree(reference[0], d)
+    (d / "timings.json").write_text('{"runs": [')
+    lines: list[str] = []
+    run_study(CONFIG, d, progress=False, log=lines.append)
+    (aside,) = d.glob("timings.json.*")
+    assert aside.read_text() == '{"runs": [' and len(lines) == 1 and str(aside) in lines[0]
+    runs = json.loads((d / "timings.json").read_text())["runs"]
+    assert len(runs) == 1 and runs[0]["timings_moved_aside"]["moved_to"] == aside.name
 
 
 # ----------------------------------------------------------------------------------------------
