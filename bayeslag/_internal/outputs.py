@@ -3,9 +3,9 @@
 A command that writes a result folder (``fit``, ``compare``, ``reproduce``) claims it with
 :func:`output_folder`:
 
-* an advisory lock beside the folder (``.NAME.lock``, :class:`FolderLock`) is held for the run,
-  so that two runs cannot write one folder; a lock left by a dead process on this host is
-  recognised and taken over;
+* an advisory lock beside the folder (``.NAME.lock``, :class:`~bayeslag._internal.locks.RunLock`)
+  is held for the run, so that two runs cannot write one folder; a lock left by a dead process
+  on this host is recognised and taken over;
 * the run writes into a staging folder beside it (``.NAME.partial``) that carries a marker,
   ``.bayeslag-output.json``, with the kind of run and a fingerprint of its configuration;
 * when the run is complete the staging folder is renamed onto ``NAME`` (the old folder, if any,
@@ -18,7 +18,7 @@ A command that writes a result folder (``fit``, ``compare``, ``reproduce``) clai
   the same fingerprint continues there instead of starting afresh.
 
 Errors are :class:`OutputFolderError` (an existing folder; a ``FileExistsError``) and
-:class:`FolderInUse` (locked by a live process).
+:class:`~bayeslag._internal.locks.FolderInUse` (locked by a live process).
 """
 
 from __future__ import annotations
@@ -29,19 +29,15 @@ import hashlib
 import json
 import os
 import shutil
-import socket
-import sys
-import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from bayeslag._internal.jsonio import atomic_write_text, dumps
+from bayeslag._internal.locks import RunLock
 
 __all__ = [
     "MARKER",
-    "FolderInUse",
-    "FolderLock",
     "OutputFolderError",
     "fingerprint",
     "fsync_dir",
@@ -54,12 +50,6 @@ MARKER = ".bayeslag-output.json"
 
 class OutputFolderError(FileExistsError):
     """An output folder that holds other results (or files bayeslag did not write)."""
-
-
-class FolderInUse(RuntimeError):
-    """A folder locked by another live run; the message names the holder and the lock file."""
-
-    user_error = True
 
 
 def fingerprint(kind: str, config: Mapping[str, Any]) -> str:
@@ -76,93 +66,6 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, another user's
-        return True
-    return True
-
-
-class FolderLock:
-    """An advisory lock file, created atomically (``O_CREAT | O_EXCL``) with pid and host.
-
-    Parameters
-    ----------
-    path : path
-        The lock file.
-    what : str
-        What is locked, for the message (a folder's path).
-    """
-
-    def __init__(self, path: str | os.PathLike[str], what: str) -> None:
-        self.path = Path(path)
-        self.what = what
-        self.held = False
-
-    def _holder(self) -> dict[str, Any] | None:
-        try:
-            return json.loads(self.path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return None
-        except (OSError, ValueError):
-            return {}
-
-    def acquire(self) -> FolderLock:
-        """Take the lock, taking over a stale one; :class:`FolderInUse` if a live run holds it."""
-        record = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
-                  "argv": sys.argv}
-        for _ in range(3):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                holder = self._holder()
-                if holder is None:  # released meanwhile
-                    continue
-                pid, host = holder.get("pid"), holder.get("host")
-                if host == socket.gethostname() and isinstance(pid, int) and not _alive(pid):
-                    # stale: move it aside atomically (one racer wins the rename), then retry
-                    with contextlib.suppress(FileNotFoundError):
-                        os.rename(self.path, self.path.with_name(
-                            f"{self.path.name}.stale-{pid}-{os.getpid()}"))
-                        with contextlib.suppress(OSError):
-                            os.unlink(self.path.with_name(
-                                f"{self.path.name}.stale-{pid}-{os.getpid()}"))
-                    continue
-                since = holder.get("started")
-                when = (time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(since))
-                        if isinstance(since, int | float) else "an unknown time")
-                where = (f"pid {pid} on host {host}" if pid is not None
-                         else "an unreadable lock")
-                gone = ("if that process is gone" if host == socket.gethostname() or host is None
-                        else f"if that process on {host} is gone (a lock from another host is "
-                        "never judged stale here)")
-                raise FolderInUse(f"{self.what} is in use by {where} since {when}; wait for it "
-                                  f"to finish, or remove {self.path} {gone}") from None
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(json.dumps(record) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            self.held = True
-            return self
-        raise FolderInUse(f"{self.what}: could not take the lock {self.path}")  # pragma: no cover
-
-    def release(self) -> None:
-        """Remove the lock file if this process holds it."""
-        if self.held:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self.path)
-            self.held = False
-
-    def __enter__(self) -> FolderLock:
-        return self.acquire()
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
 
 
 def _read_marker(folder: Path) -> dict[str, Any] | None:
@@ -225,7 +128,7 @@ def output_folder(out: str | os.PathLike[str], *, kind: str, config: Mapping[str
     out.parent.mkdir(parents=True, exist_ok=True)
     fp = fingerprint(kind, config)
     marker = {"kind": kind, "fingerprint": fp, "config": config}
-    with FolderLock(out.parent / f".{out.name}.lock", str(out)):
+    with RunLock(out, fp, path=out.parent / f".{out.name}.lock"):
         state, found = _state(out)
         if state == "foreign":
             raise OutputFolderError(

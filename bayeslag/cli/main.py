@@ -127,8 +127,7 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
                          "(--realizations, --boost)")
     if isinstance(exc, RecursionError):
         return EXIT_USAGE, "error: input nested too deeply to read"
-    if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)) or getattr(
-            exc, "user_error", False):
+    if isinstance(exc, (CLIError, CardError, ValueError, OverflowError)):
         return EXIT_USAGE, f"error: {_one_line(cli_message(str(exc)))}"
     if isinstance(exc, KeyError):
         return EXIT_USAGE, f"error: {_one_line(str(exc.args[0] if exc.args else exc))}"

@@ -21,6 +21,13 @@ __all__ = ["register", "run"]
 # building the parser imports nothing heavy; a test checks that the two agree).
 QUICK = {"realizations": 20, "chunk_size": 10}
 
+#: The option of each study field, for messages (bayeslag.study.StudyConfigError.render).
+OPTIONS = {"realizations": "--realizations", "chunk_size": "--chunk-size", "seed": "--seed",
+           "statistics": "--statistics", "injected_statistics": "--injected-statistics",
+           "injected_model": "--injected-model", "injected_lambda": "--injected-lambda",
+           "reference_model": "--reference-model", "models": "--models",
+           "sources": "--sources", "H0": "--H0", "Om0": "--Om0"}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` sub-command."""
@@ -61,6 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the study and print how many of the paper's statements agree."""
+    from bayeslag.study import StudyConfigError
     from bayeslag.workflows.reproduce import reproduce
 
     args.resumable = True  # Ctrl-C: "interrupted; rerun the same command to resume"
@@ -72,15 +80,18 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--realizations and --chunk-size must be positive")
     if args.address and args.executor != "dask":
         raise CLIError("--address needs --executor dask")
-    res = reproduce(args.out, realizations=realizations, statistics=csv_list(args.statistics),
-                    injected_model=args.injected_model, injected_lambda=args.injected_lambda,
-                    injected_statistics=csv_list(args.injected_statistics),
-                    reference_model=args.reference_model,
-                    models=csv_list(args.models), sources=csv_list(args.sources),
-                    seed=args.seed, chunk_size=min(chunk, realizations),
-                    executor=args.executor, address=args.address, n_workers=args.workers,
-                    progress=not args.no_progress, cosmo=cosmology(args),
-                    command=getattr(args, "argv", None), overwrite=args.overwrite)
+    try:
+        res = reproduce(args.out, realizations=realizations, statistics=csv_list(args.statistics),
+                        injected_model=args.injected_model, injected_lambda=args.injected_lambda,
+                        injected_statistics=csv_list(args.injected_statistics),
+                        reference_model=args.reference_model,
+                        models=csv_list(args.models), sources=csv_list(args.sources),
+                        seed=args.seed, chunk_size=min(chunk, realizations),
+                        executor=args.executor, address=args.address, n_workers=args.workers,
+                        progress=not args.no_progress, cosmo=cosmology(args),
+                        command=getattr(args, "argv", None), overwrite=args.overwrite)
+    except StudyConfigError as exc:  # raised before anything is written: name the flags
+        raise CLIError(exc.render(OPTIONS)) from None
     if args.json:
         print(json.dumps({"checks": res["checks"], "timings": res["timings"]}, default=str))
     else:

@@ -73,7 +73,7 @@ i), so all blocks share compiled shapes. The results depend on ``chunk_size`` (i
 the configuration).
 
 One run at a time: :func:`run_study` holds the advisory lock ``DIR/.lock``
-(:class:`~bayeslag.study.lock.RunLock`: created with ``O_EXCL``, JSON with pid, host, start
+(:class:`~bayeslag._internal.locks.RunLock`: created with ``O_EXCL``, JSON with pid, host, start
 time, command and configuration hash) from before it reads ``config.json`` to its end, Ctrl-C
 and errors included. A second run is refused with :class:`StudyLocked`, which names the holder;
 a lock whose process is gone (same host, pid not running) is taken over, one from another host
@@ -95,12 +95,13 @@ Submodules
 :mod:`~bayeslag.study.config` (:class:`StudyConfig`, constants, errors),
 :mod:`~bayeslag.study.specs` (chunk specifications and seeds), :mod:`~bayeslag.study.grids`
 (stage 1), :mod:`~bayeslag.study.analysis` (stage 2), :mod:`~bayeslag.study.store` (chunk files
-and the study directory), :mod:`~bayeslag.study.lock` (the directory's lock),
+and the study directory), :class:`~bayeslag._internal.locks.RunLock` (the directory's lock),
 :mod:`~bayeslag.study.executors` (local and dask, progress),
 :mod:`~bayeslag.study.runner` (:func:`run_study`) and :mod:`~bayeslag.study.tables`
 (:func:`aggregate`, :func:`write_tables`).
 """
 
+from bayeslag._internal.locks import RunLock
 from bayeslag.cards import PAPER_MODELS
 from bayeslag.study.analysis import analysis_chunk
 from bayeslag.study.config import (
@@ -116,7 +117,6 @@ from bayeslag.study.config import (
     study_config,
 )
 from bayeslag.study.grids import chunk_events, grid_chunk, source_mu_grid
-from bayeslag.study.lock import RunLock
 from bayeslag.study.runner import run_study
 from bayeslag.study.specs import chunk_seed, chunk_specs
 from bayeslag.study.tables import StudyTables, aggregate, write_tables

@@ -43,6 +43,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from bayeslag._internal.locks import FolderInUse
 from bayeslag.cards import PAPER_MODELS, load
 from bayeslag.physics import Cosmology, lambda_planck
 from bayeslag.sources import load_source
@@ -194,7 +195,7 @@ class StudyCorrupt(ValueError):
     """A file of a study directory that cannot be read (named in the message)."""
 
 
-class StudyLocked(ValueError):
+class StudyLocked(FolderInUse):
     """A study directory in use by another run (the message names the holder and the lock)."""
 
 

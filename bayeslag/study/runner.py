@@ -1,6 +1,6 @@
 """Running a study (:func:`run_study`): both stages into a study directory.
 
-A run holds the directory's lock (:class:`~bayeslag.study.lock.RunLock`, ``DIR/.lock``) from
+A run holds the directory's lock (:class:`~bayeslag._internal.locks.RunLock`, ``DIR/.lock``) from
 before it reads ``config.json`` to its end. Each chunk is written atomically by this process as
 it finishes; finished chunks are skipped on a resumed run after they are read in full and
 checked (:func:`~bayeslag.study.store.chunk_problem`): an unreadable one is moved aside into
@@ -22,8 +22,9 @@ import numpy as np
 
 from bayeslag._internal.config import require_x64
 from bayeslag._internal.jsonio import atomic_savez, atomic_write_text
+from bayeslag._internal.locks import RunLock
 from bayeslag.study.analysis import analysis_chunk
-from bayeslag.study.config import StudyConfig
+from bayeslag.study.config import StudyConfig, StudyLocked
 from bayeslag.study.executors import (
     DaskExecutor,
     LocalExecutor,
@@ -32,7 +33,6 @@ from bayeslag.study.executors import (
     progress_bar,
 )
 from bayeslag.study.grids import grid_chunk
-from bayeslag.study.lock import RunLock
 from bayeslag.study.specs import analysis_chunk_specs, grid_chunk_specs
 from bayeslag.study.store import (
     chunk_layout,
@@ -95,7 +95,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
         raise ValueError(f"executor must be 'local' or 'dask', got {executor!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with RunLock(out, config.hash) as lock:
+    with RunLock(out, config.hash, error=StudyLocked) as lock:
         _run_locked(config, out, lock, executor=executor, address=address,
                     n_workers=n_workers, processes=processes, progress=progress,
                     log=log or _note)

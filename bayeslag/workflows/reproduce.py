@@ -72,13 +72,14 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     Returns a dict with ``checks``, ``files`` and ``timings``.
     """
     final = Path(out_dir)
-    models = tuple(models or PAPER_MODELS)
+    models = tuple(PAPER_MODELS if models is None else models)
     config = StudyConfig(realizations=realizations, statistics=tuple(statistics),
-                         models=models, sources=tuple(sources or PAPER_SOURCES), seed=seed,
+                         models=models,
+                         sources=tuple(PAPER_SOURCES if sources is None else sources), seed=seed,
                          chunk_size=chunk_size, H0=cosmo.H0, Om0=cosmo.Om0,
                          injected_model=injected_model, injected_lambda=injected_lambda,
                          injected_statistics=tuple(injected_statistics),
-                         reference_model=reference_model or ("JP" if "JP" in models
+                         reference_model=reference_model or ("JP" if "JP" in models or not models
                                                              else models[0]))
     # provenance of the code that runs (taken before the run: the revision at the start)
     record = provenance(list(command) if command is not None else None,

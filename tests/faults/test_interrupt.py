@@ -35,10 +35,30 @@ def big_csv(tmp_path_factory):
                         folder / "mkn.csv")
 
 
+@pytest.fixture(scope="module")
+def huge_csv(tmp_path_factory):
+    """Mkn 501 ×80 (about 136 000 events): ``limits`` on it takes well over 5 s."""
+    from bayeslag.events import write_events
+    from bayeslag.simulate import simulate
+
+    folder = tmp_path_factory.mktemp("int-huge")
+    return write_events(simulate(42, MKN, "JP", 0.0, boost=80).event_list(0),
+                        folder / "mkn80.csv")
+
+
 def _start(argv, tmp):
-    return subprocess.Popen([sys.executable, "-m", "bayeslag.cli", *argv], cwd=tmp,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=process_env())
+    # a shell's background job ignores SIGINT and its children inherit that: start the command
+    # with SIGINT handled, as from an interactive terminal
+    ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "bayeslag.cli", *argv], cwd=tmp,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=process_env())
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _interrupt(argv, tmp, request, *, after=6.0, sig=signal.SIGINT, timeout=120):
@@ -74,9 +94,9 @@ def test_ctrl_c_during_fit(big_csv, tmp_path, request):
     _no_partial(tmp_path, "fit")
 
 
-def test_ctrl_c_during_limits(big_csv, tmp_path, request):
-    argv = ["limits", "--events", str(big_csv), "--source", MKN, "--model", "JP"]
-    out = _interrupt(argv, tmp_path, request, after=5)
+def test_ctrl_c_during_limits(huge_csv, tmp_path, request):
+    argv = ["limits", "--events", str(huge_csv), "--source", MKN, "--model", "JP"]
+    out = _interrupt(argv, tmp_path, request, after=4)
     out.error(130, "interrupted")
     assert out.stdout == ""
 

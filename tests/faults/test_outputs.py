@@ -168,7 +168,7 @@ def test_lock_from_another_host_is_not_judged_stale(events_csv, tmp_path, cli):
 def test_unreadable_lock_is_refused(events_csv, tmp_path, cli):
     out = tmp_path / "fit"
     (tmp_path / ".fit.lock").write_text("{garbage")
-    cli(*_fit(events_csv, out)).error(2, "in use", ".fit.lock")
+    cli(*_fit(events_csv, out)).error(2, "cannot be read", ".fit.lock")
     assert not out.exists()
 
 

@@ -1,8 +1,10 @@
-"""The advisory lock of a study directory (:class:`RunLock`): one run at a time.
+"""Advisory folder locks (:class:`RunLock`): one run at a time in a folder.
 
-A run holds ``DIR/.lock`` from before it reads or writes ``config.json`` until it ends (also by
-an exception or Ctrl-C). The lock file is created atomically (``os.open`` with ``O_CREAT |
-O_EXCL``: of two runs started together exactly one creates it) and holds one JSON object::
+A study run holds ``DIR/.lock`` from before it reads or writes ``config.json`` until it ends
+(also by an exception or Ctrl-C); a command writing a result folder holds ``.NAME.lock`` beside
+it (:func:`bayeslag._internal.outputs.output_folder`). The lock file is created atomically
+(``os.open`` with ``O_CREAT | O_EXCL``: of two runs started together exactly one creates it)
+and holds one JSON object::
 
     {"format": 1, "pid": 1234, "host": "node7", "started": "2026-07-01T12:00:00Z",
      "started_unix": 1782907200.0, "process_start": 987654, "command": "bayeslag reproduce ...",
@@ -10,15 +12,16 @@ O_EXCL``: of two runs started together exactly one creates it) and holds one JSO
 
 (``process_start``: the holder's start time in clock ticks since boot, from ``/proc``, or null;
 ``token``: what the holder checks before it removes the file.) A second run is refused with
-:class:`~bayeslag.study.config.StudyLocked` (a ``ValueError``: one line and exit 2 in the CLI),
-whose message names the folder, the holder and the lock file.
+:class:`FolderInUse` (a ``ValueError``: one line and exit 2 in the CLI; the study raises its
+subclass :class:`~bayeslag.study.config.StudyLocked`), whose message names the folder, the
+holder and the lock file.
 
 A lock is *stale* when its holder is gone: same host and the pid is not running (``os.kill(pid,
 0)`` raises ``ProcessLookupError``), is a zombie, or is another process that reused the pid (its
 start time differs). A stale lock is taken over: under a short-lived breaker file
-(``DIR/.lock.break``, created with ``O_EXCL``, so that of several runs that found the same
-stale lock one breaks it) the lock is checked to be unchanged and renamed aside, then the run
-creates its own with ``O_EXCL`` again; what was taken over is returned in
+(the lock file's name + ``.break``, created with ``O_EXCL``, so that of several runs that
+found the same stale lock one breaks it) the lock is checked to be unchanged and renamed aside,
+then the run creates its own with ``O_EXCL`` again; what was taken over is returned in
 :attr:`RunLock.taken_over` (the runner records it in ``timings.json``). A lock from another host
 is never judged stale (its pid means nothing here): the message says so and names the file to
 remove once that run is known to be gone. A lock file that cannot be read (empty, not JSON)
@@ -39,9 +42,12 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from bayeslag.study.config import StudyLocked
+__all__ = ["LOCK_NAME", "FolderInUse", "RunLock"]
 
-__all__ = ["LOCK_NAME", "RunLock"]
+
+class FolderInUse(ValueError):
+    """A folder locked by another run (the message names the holder and the lock file)."""
+
 
 #: The lock file's name inside the locked folder.
 LOCK_NAME = ".lock"
@@ -89,10 +95,15 @@ class RunLock:
     Parameters
     ----------
     folder : path
-        The locked folder (it must exist); the lock file is ``folder/.lock``.
+        The locked folder (it must exist, unless ``path`` is given); the lock file is
+        ``folder/.lock``.
     config_hash : str, optional
         The hash of the run's configuration, recorded in the lock (for the message of a
         second run).
+    path : path, optional
+        Another lock file (e.g. ``.NAME.lock`` beside a folder that does not exist yet).
+    error : type
+        The exception raised when the folder is in use (a :class:`FolderInUse` subclass).
 
     Attributes
     ----------
@@ -102,10 +113,13 @@ class RunLock:
         The record of the stale lock this run took over (with ``reason``), or None.
     """
 
-    def __init__(self, folder: str | os.PathLike[str], config_hash: str | None = None) -> None:
+    def __init__(self, folder: str | os.PathLike[str], config_hash: str | None = None, *,
+                 path: str | os.PathLike[str] | None = None,
+                 error: type[FolderInUse] = FolderInUse) -> None:
         self.folder = Path(folder)
-        self.path = self.folder / LOCK_NAME
+        self.path = self.folder / LOCK_NAME if path is None else Path(path)
         self.config_hash = config_hash
+        self.error = error
         self.taken_over: dict[str, Any] | None = None
         self._token: str | None = None
 
@@ -172,8 +186,8 @@ class RunLock:
 
         Raises
         ------
-        StudyLocked
-            Another run holds the lock (or its lock file cannot be read).
+        FolderInUse
+            Another run holds the lock (or its lock file cannot be read); the ``error`` class.
         """
         if self._token is not None:
             raise RuntimeError(f"{self.path} is already held by this RunLock")
@@ -193,13 +207,13 @@ class RunLock:
                     if now - first_unreadable < _UNREADABLE_WAIT_S:
                         time.sleep(0.05)
                         continue
-                    raise StudyLocked(
+                    raise self.error(
                         f"{self.folder} is locked by {self.path}, which cannot be read (not a "
                         f"lock record: {raw[:60]!r}); remove it if no run uses the folder"
                     ) from None
                 reason = self._stale(holder)
                 if reason is None:
-                    raise StudyLocked(self._message(holder)) from None
+                    raise self.error(self._message(holder)) from None
                 self._break(raw, holder, reason)
                 continue
             try:
@@ -213,12 +227,12 @@ class RunLock:
                 raise
             self._token = record["token"]
             return self
-        raise StudyLocked(f"{self.folder}: could not take the lock {self.path} (it keeps "
+        raise self.error(f"{self.folder}: could not take the lock {self.path} (it keeps "
                           "changing); is another run starting there?")
 
     def _break(self, raw: bytes, holder: dict[str, Any], reason: str) -> None:
         """Move the stale lock ``raw`` aside, if it is still there, under the breaker file."""
-        breaker = self.path.with_name(LOCK_NAME + ".break")
+        breaker = self.path.with_name(self.path.name + ".break")
         try:
             fd = os.open(breaker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:  # another run is breaking it, or died doing so
@@ -240,7 +254,7 @@ class RunLock:
                     return
             except FileNotFoundError:
                 return
-            aside = self.path.with_name(f"{LOCK_NAME}.stale-{holder['pid']}-{os.getpid()}-"
+            aside = self.path.with_name(f"{self.path.name}.stale-{holder['pid']}-{os.getpid()}-"
                                         f"{uuid.uuid4().hex[:8]}")
             os.rename(self.path, aside)
             with contextlib.suppress(OSError):
