@@ -141,6 +141,11 @@ _UNITS = (
     ("cli/test_cli_compare.py", "evidence"),
     ("compare/", "evidence"),
     ("evidence/", "evidence"),
+    # the fault suite (-m faults): subprocess-heavy files apart, so that two workers share it
+    ("faults/test_interrupt.py", "faults-interrupt"),
+    ("faults/test_study.py", "faults-study"),
+    ("faults/test_filesystem.py", "faults-folders"),
+    ("faults/test_outputs.py", "faults-folders"),
 )
 
 #: Seconds per unit in a two-worker run on the 2-core machine; the units are handed out most
@@ -155,6 +160,10 @@ _UNIT_COST = {
     "notebook-posterior": 25,
     "physics": 14,
     "sources": 14,
+    "faults-interrupt": 110,
+    "faults-study": 90,
+    "faults-folders": 80,
+    "faults": 50,
 }
 
 

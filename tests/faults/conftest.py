@@ -28,7 +28,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from faultkit import KIND_PROPERTY, Outcome, process_env
+from faults.faultkit import KIND_PROPERTY, Outcome, process_env
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -125,7 +125,7 @@ class Disk:
 
     def files(self) -> dict[str, str]:
         """The snapshot of the folder without the filler file."""
-        from faultkit import snapshot
+        from faults.faultkit import snapshot
 
         return {k: v for k, v in snapshot(self.path).items() if k != ".fill"}
 

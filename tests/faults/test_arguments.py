@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from faultkit import assert_unchanged, snapshot
+from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "arguments"
 pytestmark = pytest.mark.faults

@@ -27,7 +27,7 @@ from pathlib import Path
 import hypothesis.strategies as st
 import numpy as np
 import pytest
-from faultkit import assert_unchanged, snapshot
+from faults.faultkit import assert_unchanged, snapshot
 from hypothesis import HealthCheck, given, settings
 
 from bayeslag import cards, physics, priors, sources

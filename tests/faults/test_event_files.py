@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from astropy.io import fits
-from faultkit import assert_unchanged, snapshot
+from faults.faultkit import assert_unchanged, snapshot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp

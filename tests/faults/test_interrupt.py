@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 import pytest
-from faultkit import Outcome, process_env
+from faults.faultkit import Outcome, process_env
 
 GROUP = "interruption"
 pytestmark = pytest.mark.faults

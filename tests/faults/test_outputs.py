@@ -17,7 +17,7 @@ import subprocess
 import sys
 
 import pytest
-from faultkit import assert_unchanged, snapshot
+from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "output folders"
 pytestmark = pytest.mark.faults

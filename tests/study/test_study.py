@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 import bayeslag  # noqa: F401  (float64)
+from bayeslag._internal.locks import FolderInUse
 from bayeslag.cards import load
 from bayeslag.likelihood import EventData, profile_function
 from bayeslag.sources import load_source
@@ -38,7 +39,6 @@ from bayeslag.study import (
     StudyConfigMismatch,
     StudyCorrupt,
     StudyIncomplete,
-    StudyLocked,
     aggregate,
     chunk_events,
     chunk_seed,
@@ -365,7 +365,7 @@ def test_lock_is_exclusive_and_released(tmp_path):
     assert record["pid"] == os.getpid() and record["host"] == socket.gethostname()
     assert record["config_hash"] == "c0477afcbdbad4a1" and record["started"].endswith("Z")
     assert record["command"] and record["token"]
-    with pytest.raises(StudyLocked) as info:
+    with pytest.raises(FolderInUse) as info:
         RunLock(tmp_path).acquire()
     msg = str(info.value)
     assert msg.startswith(f"{tmp_path} is in use by pid {os.getpid()} on host "
@@ -385,7 +385,7 @@ def test_lock_is_exclusive_and_released(tmp_path):
 def test_stale_locks_are_taken_over(tmp_path):
     """Taken over: a dead pid of this host, a zombie, a pid reused by another process (its
     start time differs). Refused: a live holder, another host's lock, an unreadable lock."""
-    from bayeslag.study import lock as lock_module
+    from bayeslag._internal import locks as lock_module
 
     dead = _dead_pid()
     _plant_lock(tmp_path, pid=dead)
@@ -409,10 +409,10 @@ def test_stale_locks_are_taken_over(tmp_path):
         with RunLock(tmp_path) as lock:
             assert lock.taken_over["pid"] == os.getpid()
     _plant_lock(tmp_path, pid=os.getpid(), process_start=start)
-    with pytest.raises(StudyLocked, match=f"in use by pid {os.getpid()}"):
+    with pytest.raises(FolderInUse, match=f"in use by pid {os.getpid()}"):
         RunLock(tmp_path).acquire()
     _plant_lock(tmp_path, pid=dead, host="elsewhere.invalid")
-    with pytest.raises(StudyLocked) as info:
+    with pytest.raises(FolderInUse) as info:
         RunLock(tmp_path).acquire()
     assert f"pid {dead} on host elsewhere.invalid" in str(info.value)
     assert "a lock from another host is not judged stale automatically" in str(info.value)
@@ -421,7 +421,7 @@ def test_stale_locks_are_taken_over(tmp_path):
     lock_module_wait = lock_module._UNREADABLE_WAIT_S
     try:
         lock_module._UNREADABLE_WAIT_S = 0.1
-        with pytest.raises(StudyLocked, match=r"cannot be read .*remove it if no run"):
+        with pytest.raises(FolderInUse, match=r"cannot be read .*remove it if no run"):
             RunLock(tmp_path).acquire()
     finally:
         lock_module._UNREADABLE_WAIT_S = lock_module_wait
@@ -447,7 +447,7 @@ def test_lock_races_have_one_winner(tmp_path, stale):
             barrier.wait()
             try:
                 lock.acquire()
-            except StudyLocked:
+            except FolderInUse:
                 refused.append(1)
             else:
                 won.append(lock)
@@ -475,7 +475,7 @@ def test_run_study_takes_the_lock_before_the_configuration(reference, tmp_path):
         _plant_lock(d, pid=holder.pid, process_start=None)
         before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
         for cfg in (other, CONFIG):
-            with pytest.raises(StudyLocked, match=f"in use by pid {holder.pid}"):
+            with pytest.raises(FolderInUse, match=f"in use by pid {holder.pid}"):
                 run_study(cfg, d, progress=False)
         assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
     finally:
