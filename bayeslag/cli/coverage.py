@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, analyse and print the coverage and bias table."""
-    from bayeslag._internal.jsonio import provenance, write_json
+    from bayeslag._internal.jsonio import provenance, to_plain, write_json
     from bayeslag.validation import coverage_and_bias
 
     if not 1 <= args.realizations <= 1_000_000:
@@ -43,10 +43,12 @@ def run(args: argparse.Namespace) -> int:
                                analysis_models=models)
     result["provenance"] = provenance(config={k: v for k, v in vars(args).items()
                                               if not k.startswith("_") and k != "run_command"})
+    # statistics of too few finite values (a standard error of one realisation) are NaN: null
+    doc = to_plain(result, nonfinite_as_none=True)
     if args.out:
-        write_json(args.out, result, allow_nan=False)
+        write_json(args.out, doc, allow_nan=False)
     if args.json:
-        print_json(result)
+        print_json(doc)
         return 0
     rows = [[r["data"], r["analysis_model"], f"{r['coverage']:.3f}",
              f"[{r['coverage_ci95'][0]:.3f}, {r['coverage_ci95'][1]:.3f}]",

@@ -28,6 +28,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+
 from faults.faultkit import KIND_PROPERTY, Outcome, process_env
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

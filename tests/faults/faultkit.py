@@ -1,5 +1,6 @@
 """What the fault cases share besides fixtures: the :class:`Outcome` of a command and the
-file snapshots that show nothing changed (``from faults.faultkit import snapshot, assert_unchanged``).
+file snapshots that show nothing changed
+(``from faults.faultkit import snapshot, assert_unchanged``).
 """
 
 from __future__ import annotations

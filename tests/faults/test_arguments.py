@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+
 from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "arguments"

@@ -27,12 +27,12 @@ from pathlib import Path
 import hypothesis.strategies as st
 import numpy as np
 import pytest
-from faults.faultkit import assert_unchanged, snapshot
 from hypothesis import HealthCheck, given, settings
 
 from bayeslag import cards, physics, priors, sources
 from bayeslag._internal.toml import CardError
 from bayeslag.sources.card import WIDTH_RANGE
+from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "cards and prior files"
 pytestmark = pytest.mark.faults

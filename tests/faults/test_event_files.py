@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from astropy.io import fits
-from faults.faultkit import assert_unchanged, snapshot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -43,6 +42,7 @@ from bayeslag.events import (
     read_events,
     write_events,
 )
+from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "event files"
 pytestmark = pytest.mark.faults

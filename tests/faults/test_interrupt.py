@@ -15,6 +15,7 @@ import subprocess
 import sys
 
 import pytest
+
 from faults.faultkit import Outcome, process_env
 
 GROUP = "interruption"

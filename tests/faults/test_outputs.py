@@ -17,6 +17,7 @@ import subprocess
 import sys
 
 import pytest
+
 from faults.faultkit import assert_unchanged, snapshot
 
 GROUP = "output folders"

@@ -84,3 +84,14 @@ def test_minimum_at_the_scan_edge_is_flagged_in_json_and_text(tmp_path, cli, mon
     assert doc["minimum_at_scan_edge"] is True, doc
     assert any(x.startswith("WARNING") and "edge" in x for x in doc["notes"])
     assert "WARNING" in text and "edge of the scanned range" in text
+
+
+def test_coverage_of_one_realisation_writes_null_not_nan(tmp_path, cli):
+    """One realisation has no standard error: JSON ``null`` (on main: an error about NaN not
+    being JSON compliant, after the work was done)."""
+    out = tmp_path / "cov.json"
+    doc = json.loads(cli("coverage", "--source", GRB, "--realizations", "1", "--json", "--out",
+                         str(out)).ok().stdout)
+    (row,) = doc["results"]
+    assert row["lambda_min_sem"] is None
+    assert json.loads(out.read_text())["results"][0]["lambda_min_sem"] is None

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from faults.faultkit import Outcome, assert_unchanged, process_env, snapshot
 
 GROUP = "study: interruption, resume, concurrency"
