@@ -48,14 +48,15 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
     (Comparison, dict of Path)
         The comparison and the files written.
     """
-    from bayeslag.workflows.fit import data_fingerprint
+    from bayeslag.workflows.fit import cards_fingerprint, data_fingerprint
 
     claim = {"models": list(models), "methods": list(methods),
              "prior_file": None if prior_file is None else str(prior_file),
              "lambda_prior": lambda_prior, "seed": seed, "num_warmup": num_warmup,
              "num_samples": num_samples, "num_chains": num_chains, "num_live": num_live,
              "per_source": per_source, "H0": cosmo.H0, "Om0": cosmo.Om0,
-             "data": data_fingerprint(events_sources)}
+             "data": data_fingerprint(events_sources),
+             "cards": cards_fingerprint(None, [s for _, s in events_sources])}
     final = Path(out_dir)
     with output_folder(out_dir, kind="compare", config=claim, overwrite=overwrite) as out:
         result = compare_models(events_sources, models, methods=methods,

@@ -23,7 +23,15 @@ from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_l
 from bayeslag.report.dashboard import write_dashboard
 from bayeslag.sources import SourceCard
 
-__all__ = ["data_fingerprint", "merge_priors", "run_fit"]
+__all__ = ["cards_fingerprint", "data_fingerprint", "merge_priors", "run_fit"]
+
+
+def cards_fingerprint(card: DispersionCard | None, sources: Sequence[SourceCard]) -> str:
+    """A short hash of the cards' contents (an edited card file makes another run)."""
+    import hashlib
+
+    text = repr(card) + "".join(repr(s) for s in sources)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def data_fingerprint(events_sources: Sequence[tuple[EventData, SourceCard]]) -> list[str]:
@@ -118,7 +126,8 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     # what makes the results: a rerun of it (even with another --accept-failed-diagnostics,
     # which changes only the exit status) replaces its own folder; anything else is another run
     claim = {**{k: v for k, v in config.items() if k != "accept_failed_diagnostics"},
-             "data": data_fingerprint(events_sources), "dashboard": dashboard}
+             "data": data_fingerprint(events_sources), "dashboard": dashboard,
+             "cards": cards_fingerprint(card, sources)}
     with output_folder(out_dir, kind="fit", config=claim, overwrite=overwrite) as out:
         tree = sample(lag_model, data, rng_key=seed, num_warmup=num_warmup,
                       num_samples=num_samples, num_chains=num_chains,
