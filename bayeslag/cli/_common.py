@@ -21,6 +21,7 @@ __all__ = [
     "card_for_order",
     "check_counts",
     "check_memory",
+    "check_outputs",
     "cli_message",
     "cosmology",
     "csv_list",
@@ -157,6 +158,8 @@ def cosmology(args: argparse.Namespace) -> Any:
     """The flat ΛCDM cosmology of ``--H0``/``--Om0``."""
     from bayeslag.physics import Cosmology
 
+    if not 1 <= args.H0 <= 1000:  # measured values are 67-74; Λ from λ scales as 1/H0
+        raise CLIError(f"--H0 must be in [1, 1000] km/s/Mpc, got {args.H0:g}")
     try:
         return Cosmology.flat(H0=args.H0, Om0=args.Om0)
     except ValueError as exc:
@@ -345,3 +348,21 @@ def _pick_realization(lst: Any, path: str, label: int | None) -> Any:
         if int(part.realization[0]) == label:
             return part
     raise CLIError(f"--realization {label}: not found in {path}")  # pragma: no cover
+
+
+def check_outputs(paths: Sequence[Any], overwrite: bool, option: str) -> None:
+    """Refuse (before any work) output files that exist, unless ``--overwrite``.
+
+    ``paths`` are every file the command will write for ``option`` (a figure's PNG and PDF and
+    its provenance, say), so that none is replaced without being asked.
+    """
+    from pathlib import Path
+
+    for p in map(Path, paths):
+        if p.is_dir():
+            raise CLIError(f"{option} {p}: is a folder; give a file name")
+        if (p.exists() or p.is_symlink()) and not overwrite:
+            raise CLIError(f"{option}: {p} exists; pass --overwrite to replace it (it is "
+                           "replaced only once the new file is complete)")
+        if not p.parent.is_dir():
+            raise CLIError(f"{option} {p}: the folder {p.parent} does not exist")

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from bayeslag.cli._common import CLIError, finite_float, print_json, seed, table
+from bayeslag.cli._common import (
+    CLIError,
+    check_outputs,
+    finite_float,
+    print_json,
+    seed,
+    table,
+)
 
 __all__ = ["register", "run"]
 
@@ -23,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realizations", type=int, default=1000)
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", help="write the result as JSON (with provenance)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run_command=run)
 
@@ -36,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--realizations must be in [1, 1000000], got {args.realizations}")
     if not 0 < args.boost <= 1e6:
         raise CLIError(f"--boost must be in (0, 1e6], got {args.boost:g}")
+    if args.out:
+        check_outputs([args.out], args.overwrite, "--out")
     sources = [x for v in args.source for x in v.split(",") if x]
     models = [x for v in (args.analysis_model or [args.model]) for x in v.split(",") if x]
     result = coverage_and_bias(sources, args.model, args.lag, boost=args.boost,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bayeslag.cli._common import finite_float, print_json, read_event_file
+from bayeslag.cli._common import check_outputs, finite_float, print_json, read_event_file
 
 __all__ = ["register", "run"]
 
@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--t-start", type=finite_float, default=None, help="time window start [s]")
     p.add_argument("--t-stop", type=finite_float, default=None, help="time window stop [s]")
     p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing --light-curve files (PNG, PDF, provenance)")
     p.add_argument("--bin-width", type=finite_float, default=300.0, help="light-curve bin [s]")
     p.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
                    help="rows with NaN/inf times or non-positive energies: error (default) or "
@@ -39,6 +41,11 @@ def run(args: argparse.Namespace) -> int:
     from bayeslag.events import read_dl3_runs, select_on_region, select_time, summarize
 
     paths = args.path
+    if args.light_curve:
+        lc = Path(args.light_curve)
+        check_outputs([lc.with_suffix(".png"), lc.with_suffix(".pdf"),
+                       lc.with_name(lc.stem + ".provenance.json")], args.overwrite,
+                      "--light-curve")
     if len(paths) > 1:
         events = read_dl3_runs(paths)
     else:

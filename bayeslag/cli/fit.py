@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from bayeslag.cli._common import (
+    CLIError,
     add_cosmology_options,
     add_event_options,
     check_counts,
@@ -74,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
 
     check_counts(args, ("num_warmup", "num_samples", "num_chains"),
                  "{option} must be {bound}, got {value}")
+    if args.num_chains < 2:
+        raise CLIError(f"--num-chains must be >= 2, got {args.num_chains}: the convergence "
+                       "diagnostics (R-hat, rank plots) compare chains")
     pairs = event_source_pairs(args)
     summary = run_fit(pairs, args.model, prior_file=args.prior, lambda_prior=args.lambda_prior,
                       out_dir=args.out, num_warmup=args.num_warmup,

@@ -10,6 +10,7 @@ from typing import Any
 from bayeslag.cli._common import (
     CLIError,
     add_cosmology_options,
+    check_outputs,
     cosmology,
     float_list,
     params,
@@ -31,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PATH",
                    help="write Fig. 1 (κ_* of the six paper models) as PNG and PDF")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing --plot files (PNG, PDF, provenance)")
     add_cosmology_options(p)
     p.set_defaults(run_command=run)
 
@@ -44,6 +47,13 @@ def run(args: argparse.Namespace) -> int:
 
     cosmo = cosmology(args)
     if args.plot:
+        if args.param:
+            raise CLIError("--param does not apply to --plot (Fig. 1 draws each card at its "
+                           "default parameters); drop one of them")
+        stem = Path(args.plot)
+        check_outputs([stem.with_suffix(".png"), stem.with_suffix(".pdf"),
+                       stem.with_name(stem.stem + ".provenance.json")], args.overwrite,
+                      "--plot")
         from bayeslag._internal.jsonio import write_provenance
         from bayeslag.report.figures import plot_kappa
 

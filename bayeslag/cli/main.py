@@ -80,6 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     to see its traceback). Outputs are written atomically, so none of these leaves a partial
     file behind.
     """
+    if sys.stdout is None:  # started with stdout closed: print into the void, not a traceback
+        sys.stdout = open(os.devnull, "w", encoding="utf-8")
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(argv) if argv is not None else sys.argv[1:]
@@ -108,10 +110,11 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
         resumable = getattr(args, "resumable", False)
         return EXIT_INTERRUPTED, ("interrupted; rerun the same command to resume" if resumable
                                   else "interrupted; nothing was written")
-    if isinstance(exc, BrokenPipeError):  # the reader of stdout went away (| head): quietly
-        with contextlib.suppress(OSError):
+    if isinstance(exc, BrokenPipeError):  # the reader of stdout went away (| head)
+        with contextlib.suppress(OSError, AttributeError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141, "stdout closed"
+        return EXIT_OS, ("error: stdout was closed before the output was printed (broken "
+                         "pipe); files the command writes are complete")
     if isinstance(exc, FileExistsError):
         return EXIT_USAGE, f"error: {exc}"
     if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)):
@@ -119,7 +122,7 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
     if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS,
                                                     errno.EACCES, errno.EPERM, errno.EIO,
                                                     errno.ENOMEM, errno.EFBIG):
-        return EXIT_OS, f"error: {_os_text(exc)}; nothing was changed"
+        return EXIT_OS, f"error: {_os_text(exc)}"
     if isinstance(exc, OSError):
         return EXIT_OS, f"error: {_os_text(exc)}"
     if isinstance(exc, MemoryError):

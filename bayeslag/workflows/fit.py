@@ -18,7 +18,7 @@ from bayeslag.cards import DispersionCard, load
 from bayeslag.inference import sample, summarize, write_posterior
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import build_model
-from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
+from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, check_kappa
 from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_lambda_prior
 from bayeslag.report.dashboard import write_dashboard
 from bayeslag.sources import SourceCard
@@ -113,6 +113,11 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     priors = priors.with_lambda(parse_lambda_prior(lambda_prior) if lambda_prior else None)
     priors = merge_priors(priors, params)
     sources = [s for _, s in events_sources]
+    if all(name in (params or {}) for name in card.parameters):
+        # κ_* is fixed: a card that predicts no lag at a source cannot constrain λ there
+        for src in sources:
+            check_kappa(card, src.redshift, dict(params or {}) or None, cosmo, nonzero=True,
+                        source=src.name)
     lag_model = build_model(card, sources, priors, cosmo=cosmo)
     data = lag_model.data([d for d, _ in events_sources])
     config = {"model": card.name, "sources": [s.name for s in sources],

@@ -79,7 +79,7 @@ def test_fit_is_a_cli_command(tmp_path, capsys):
     batch = simulated_batch(GRB, 31, 0.0)
     path = write_events(batch.event_list(0), tmp_path / "grb.csv")
     base = ["fit", "--events", str(path), "--source", GRB, "--no-progress",
-            "--num-warmup", "10", "--num-samples", "10", "--num-chains", "1"]
+            "--num-warmup", "10", "--num-samples", "10", "--num-chains", "2"]
     assert main([*base, "--model", "NoSuchCard", "--out", str(tmp_path / "a")]) == 2
     assert "NoSuchCard" in capsys.readouterr().err
     assert main([*base, "--model", "JP", "--lambda-prior", "uniform:5",

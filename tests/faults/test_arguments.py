@@ -56,7 +56,7 @@ def _simulate(tmp, *extra):
 
 def _fit(path, tmp, *extra):
     return ["fit", "--model", "JP", "--events", str(path), "--source", GRB, "--out",
-            str(tmp / "fit"), "--num-warmup", "5", "--num-samples", "5", "--num-chains", "1",
+            str(tmp / "fit"), "--num-warmup", "5", "--num-samples", "5", "--num-chains", "2",
             "--no-progress", "--no-dashboard", *extra]
 
 
@@ -116,6 +116,21 @@ CASES = [
     ("simulate-order-missing", lambda f, t: _simulate(t, "--order", "7"), ["order"]),
     ("simulate-order-word", lambda f, t: _simulate(t, "--order", "two"), ["--order"]),
     ("simulate-exists", lambda f, t: [*_simulate(t)[:-1], str(t / "old.csv")], ["--overwrite"]),
+    # outputs beside the one named, existing files (found by a review after the first suite)
+    ("coverage-out-exists", lambda f, t: ["coverage", "--source", GRB, "--realizations", "2",
+                                          "--out", str(t / "old.csv")], ["--overwrite"]),
+    ("kappa-plot-pdf-exists", lambda f, t: ["kappa", "--plot", str(t / "old.png")],
+     ["old.pdf", "--overwrite"]),
+    ("kappa-plot-with-param", lambda f, t: ["kappa", "--plot", str(t / "k.png"), "--model",
+                                            "DSR", "--param", "eta3=5"], ["--param"]),
+    ("light-curve-provenance-exists", lambda f, t: ["events", str(f["one"]), "--light-curve",
+                                                    str(t / "old.png")],
+     ["old.pdf", "--overwrite"]),
+    ("limits-H0-tiny", lambda f, t: _limits(f["one"], "--H0", "1e-300"), ["--H0"]),
+    ("fit-one-chain", lambda f, t: _fit(f["one"], t, "--num-chains", "1"), ["--num-chains"]),
+    ("fit-card-without-lag", lambda f, t: [*_fit(f["one"], t), "--model", "DSR", "--param",
+                                           "eta1=0", "--param", "eta2=0", "--param", "eta3=0"],
+     ["κ_*"]),
     # kappa
     ("kappa-z-nan", lambda f, t: ["kappa", "--model", "JP", "--z", "nan"], ["finite"]),
     ("kappa-z-word", lambda f, t: ["kappa", "--model", "JP", "--z", "far"], ["far"]),
@@ -210,6 +225,7 @@ def test_bad_argument(case, files, tmp_path, cli):
     _name, build, words = case
     (tmp_path / "d.csv").mkdir()
     (tmp_path / "old.csv").write_text("time [s],energy [TeV]\n1,1\n")
+    (tmp_path / "old.pdf").write_bytes(b"%PDF-1.4 someone's figure\n")
     before, inputs = snapshot(tmp_path), snapshot(files["folder"])
     cli(*build(files, tmp_path)).error(2, *words)
     assert_unchanged(before, tmp_path)

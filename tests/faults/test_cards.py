@@ -485,7 +485,7 @@ def test_bad_prior_file_fit(cli, tmp_path, events, case):
     before = snapshot(tmp_path)
     cli("fit", "--events", events, "--source", "grb090510_lat", "--model", "JP", "--prior",
         prior, "--out", tmp_path / "fit", "--num-warmup", "1", "--num-samples", "2",
-        "--num-chains", "1", "--no-progress", "--no-dashboard").error(
+        "--num-chains", "2", "--no-progress", "--no-dashboard").error(
         2, "myprior.toml", f"'{key}'", word)
     assert_unchanged(before, tmp_path)
     assert not (tmp_path / "fit").exists()
