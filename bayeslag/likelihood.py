@@ -239,12 +239,17 @@ def log_density_mu(time: jax.Array, energy: jax.Array, mu: jax.Array, source: So
     time = jnp.asarray(time, dtype=jnp.float64)
     energy = jnp.asarray(energy, dtype=jnp.float64)
     shifted = time - delay(energy, mu, 1.0, order, source.e_ref)
+    # N_s(μ) underflowing to 0: the lag moves the whole emission out of the window, where
+    # log C − log N_s would be a finite number minus −∞ (+∞); no event can then be signal
+    gone = log_norm == -jnp.inf
     if not source.background_spectra:
-        return (jnp.log(source.signal_fraction) + source.spectrum.log_pdf(energy)
+        logp = (jnp.log(source.signal_fraction) + source.spectrum.log_pdf(energy)
                 + template_log_density(source.template, shifted) - log_norm)
-    signal = (source.signal_fraction * jnp.exp(source.spectrum.log_pdf(energy) - log_norm)
+        return jnp.where(gone, -jnp.inf, logp)
+    safe = jnp.where(gone, 0.0, log_norm)
+    signal = (source.signal_fraction * jnp.exp(source.spectrum.log_pdf(energy) - safe)
               * template_density(source.template, shifted))
-    return jnp.log(signal + background_density(energy, source))
+    return jnp.log(jnp.where(gone, 0.0, signal) + background_density(energy, source))
 
 
 def background_density(energy: jax.Array, source: SourceModel) -> jax.Array:
@@ -316,7 +321,10 @@ def profile_function(data: EventData, source: SourceModel, order: int):
 
         def f(mu):
             norm = signal_normalisation(mu, source, order)
-            p = spec / norm * template_density(source.template, t - mu * lever) + bkg
+            gone = norm == 0.0  # the emission is out of the window (see log_density_mu)
+            sig = spec / jnp.where(gone, 1.0, norm) * template_density(source.template,
+                                                                     t - mu * lever)
+            p = jnp.where(gone, 0.0, sig) + bkg
             return -2.0 * jnp.sum(jnp.where(mask, jnp.log(p), 0.0), axis=-1)
     else:
         const = jnp.log(source.signal_fraction) + log_spec
@@ -324,6 +332,7 @@ def profile_function(data: EventData, source: SourceModel, order: int):
         def f(mu):
             log_norm = jnp.log(signal_normalisation(mu, source, order))
             logp = const + template_log_density(source.template, t - mu * lever) - log_norm
+            logp = jnp.where(log_norm == -jnp.inf, -jnp.inf, logp)  # see log_density_mu
             return -2.0 * jnp.sum(jnp.where(mask, logp, 0.0), axis=-1)
 
     return f

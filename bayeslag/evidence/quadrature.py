@@ -171,7 +171,9 @@ def quadrature_evidence(model: LagModel, data: ModelData, *, scan: int | None = 
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
     f_scan = logf(grid)
     if not np.any(np.isfinite(f_scan)):
-        raise RuntimeError("the log density is -inf on every point of the prior scan")
+        raise ValueError("the log density is -inf on every point of the prior scan: the data "
+                         "exclude the whole prior range; check the λ prior (--lambda-prior, "
+                         "--prior)")
     i_best = int(np.argmax(f_scan))
     # 2. mode
     x_hat, f_hat, g, H, n_newton = _newton(fgh, grid[i_best], hard[:, 0], hard[:, 1], spacing)

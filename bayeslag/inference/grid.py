@@ -56,6 +56,25 @@ class GridPosterior:
         return self.quantile(rng.uniform(size=size))
 
 
+def _nan_to_minus_inf(x: np.ndarray) -> np.ndarray:
+    """Log densities with NaN read as -inf.
+
+    A λ that moves every photon out of the window can give inf - inf inside the likelihood;
+    its density is zero.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(np.isnan(x), -np.inf, x)
+
+
+def _kept(logp: np.ndarray, tail: float) -> np.ndarray:
+    """Indices where ``logp`` exceeds ``tail`` × its maximum (ValueError: none finite)."""
+    if not np.any(np.isfinite(logp)):
+        raise ValueError("the posterior of λ is zero on every point of the prior's range: the "
+                         "data exclude the whole prior; check the λ prior (--lambda-prior, "
+                         "--prior)")
+    return np.flatnonzero(logp - np.max(logp) > math.log(tail))
+
+
 def grid_posterior(model: LagModel, data: ModelData | Sequence[EventData], *,
                    num: int = 4001, coarse: int = 801, tail: float = 1e-13) -> GridPosterior:
     """Exact posterior of λ on a dense grid, for a model whose only free parameter is λ.
@@ -87,12 +106,13 @@ def grid_posterior(model: LagModel, data: ModelData | Sequence[EventData], *,
 
         u = np.linspace(lo, hi, coarse)
         _, a, b = branch_logp(u)
-        m = np.maximum(a, b)
-        keep = np.flatnonzero(m - m.max() > math.log(tail))
+        m = _nan_to_minus_inf(np.maximum(a, b))
+        keep = _kept(m, tail)
         u_lo = u[max(keep[0] - 1, 0)]
         u_hi = u[min(keep[-1] + 1, u.size - 1)]
         u = np.linspace(u_lo, u_hi, num)
         lam_abs, a, b = branch_logp(u)
+        a, b = _nan_to_minus_inf(a), _nan_to_minus_inf(b)
         du = np.full(num, (u_hi - u_lo) / (num - 1))
         du[0] *= 0.5
         du[-1] *= 0.5
@@ -109,13 +129,13 @@ def grid_posterior(model: LagModel, data: ModelData | Sequence[EventData], *,
                 q = prior.scipy().ppf([1e-12, 1 - 1e-12])
                 lo, hi = max(lo, float(q[0])), min(hi, float(q[1]))
         g = np.linspace(lo, hi, coarse)
-        lp = np.asarray(ll_fn(jnp.asarray(g))) + prior.log_pdf_lambda(g, model.order,
-                                                                      model.cosmo.H0)
-        keep = np.flatnonzero(lp - lp.max() > math.log(tail))
+        lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(g)))
+                               + prior.log_pdf_lambda(g, model.order, model.cosmo.H0))
+        keep = _kept(lp, tail)
         g_lo, g_hi = g[max(keep[0] - 1, 0)], g[min(keep[-1] + 1, g.size - 1)]
         lam = np.linspace(g_lo, g_hi, num)
-        lp = np.asarray(ll_fn(jnp.asarray(lam))) + prior.log_pdf_lambda(lam, model.order,
-                                                                        model.cosmo.H0)
+        lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(lam)))
+                               + prior.log_pdf_lambda(lam, model.order, model.cosmo.H0))
         dl = np.full(num, (g_hi - g_lo) / (num - 1))
         dl[0] *= 0.5
         dl[-1] *= 0.5

@@ -262,8 +262,9 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
             _Progress.current = None
     wall = time.perf_counter() - t0
     if not np.all(np.asarray(valid)):
-        raise RuntimeError("the initial point (prior median) has a non-finite log density; "
-                           "check the priors against the data")
+        raise ValueError("the initial point (prior median) has a non-finite log density: the "
+                         "data exclude it; check the priors against the data (--lambda-prior, "
+                         "--prior)")
 
     if model.sign_marginalised:
         _draw_sign(samples, k_sign)
@@ -305,8 +306,8 @@ def sample_batch(model: LagModel, datas: Sequence[ModelData], *, rng_key: Any,
     samples, stats, valid = compiled.run_batch(jax.random.split(k_chains, len(datas)), datas)
     samples = jax.tree.map(np.asarray, samples)
     if not np.all(np.asarray(valid)):
-        raise RuntimeError("the initial point (prior median) has a non-finite log density "
-                           "for some data sets")
+        raise ValueError("the initial point (prior median) has a non-finite log density "
+                         "for some data sets; check the priors against the data")
     if model.sign_marginalised:
         _draw_sign(samples, k_sign)
     return samples, np.asarray(stats["diverging"])

@@ -131,6 +131,10 @@ CASES = [
     ("fit-card-without-lag", lambda f, t: [*_fit(f["one"], t), "--model", "DSR", "--param",
                                            "eta1=0", "--param", "eta2=0", "--param", "eta3=0"],
      ["κ_*"]),
+    ("fit-lambda-prior-far", lambda f, t: _fit(f["one"], t, "--lambda-prior", "normal:1e308:1"),
+     ["--lambda-prior"]),
+    ("compare-prior-excluded", lambda f, t: [*_compare(f["one"], t), "--lambda-prior",
+                                             "loguniform-scale:1:1e10"], ["--lambda-prior"]),
     # kappa
     ("kappa-z-nan", lambda f, t: ["kappa", "--model", "JP", "--z", "nan"], ["finite"]),
     ("kappa-z-word", lambda f, t: ["kappa", "--model", "JP", "--z", "far"], ["far"]),
@@ -260,3 +264,13 @@ def test_on_bad_drop_counts_the_dropped_rows(files, cli):
     doc = json.loads(cli("events", str(files["bad"]), "--on-bad", "drop", "--json").ok().stdout)
     assert doc["num_events"] == 2
     assert any("dropped" in n or "drop" in n for n in doc["notes"]), doc["notes"]
+
+
+def test_log_uniform_prior_reaching_far_lags_compares(files, tmp_path, cli):
+    """A log-uniform Λ prior from 10^10 GeV (λ up to 4·10^10 s/TeV, the emission far outside
+    the window) is a valid prior: ``compare`` gives finite evidences (on main: exit 70, the
+    likelihood read +∞ where N_s(μ) underflowed)."""
+    out = cli(*_compare(files["one"], tmp_path), "--lambda-prior",
+              "loguniform-scale:1e10:1e25", "--json").ok()
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert all(np.isfinite(r["log_evidence"]) for r in doc["results"])

@@ -44,7 +44,7 @@ from bayeslag.sources import (
     load_source,
 )
 
-from conftest import CARDS, simulated_batch
+from conftest import CARDS, GRB, MKN, simulated_batch, simulated_events
 
 CHI2_P_MIN = 1e-3  # false-failure rate 0.1 % per χ² check for a correct simulator/likelihood
 JP = load("JP")
@@ -695,3 +695,32 @@ def test_event_data_accepts_unnamed_list_and_rejects_empty_window():
     outside = EventList(time=np.array([0.1, 2.0]), energy=np.array([1e-3, 1e-3]))
     with pytest.raises(lk.EventSourceMismatch, match="no events inside"):
         lk.event_data(outside, card, on_outside="drop")
+
+
+def test_emission_moved_out_of_the_window_has_zero_density():
+    """A lag so large that N_s(μ) underflows to 0 (the whole emission leaves the window) gives
+    log p = −∞, not +∞: found by a review, where a log-uniform Λ prior reaching 10^10 GeV made
+    the grid posterior read +∞ at λ ≈ 4·10^10 s/TeV (a finite log C minus log 0). Analytic: with
+    no emission inside the window the signal density is 0; with a background only the
+    background remains."""
+    from bayeslag.likelihood import log_density_mu, profile_function, signal_normalisation
+    from bayeslag.sources import load
+
+    for name in (GRB, MKN):  # without and with background components
+        card = load(name)
+        src = card.model()
+        mu = 1e11
+        assert float(signal_normalisation(mu, src, 1)) == 0.0
+        t = jnp.asarray([0.5 * (card.t_min + card.t_max)])
+        e = jnp.asarray([np.sqrt(card.e_min * card.e_max)])
+        value = float(log_density_mu(t, e, mu, src, 1)[0])
+        if card.backgrounds:
+            from bayeslag.likelihood import background_density
+
+            assert value == pytest.approx(float(np.log(background_density(e, src)[0])),
+                                          rel=1e-12)
+        else:
+            assert value == -np.inf
+        data = simulated_events(name, 3)
+        assert float(profile_function(data, src, 1)(mu)) > float(
+            profile_function(data, src, 1)(0.0))  # far less likely than no lag, not −∞
