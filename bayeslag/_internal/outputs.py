@@ -24,7 +24,6 @@ Errors are :class:`OutputFolderError` (an existing folder; a ``FileExistsError``
 from __future__ import annotations
 
 import contextlib
-import errno
 import hashlib
 import json
 import os
@@ -80,7 +79,7 @@ def _state(folder: Path) -> tuple[str, dict[str, Any] | None]:
     if not folder.exists():
         return "absent", None
     if not folder.is_dir():
-        raise OutputFolderError(errno.EEXIST, "exists and is not a folder", str(folder))
+        raise OutputFolderError(f"{folder} exists and is not a folder; give a folder name")
     marker = _read_marker(folder)
     if marker is not None:
         return "bayeslag", marker
@@ -125,6 +124,9 @@ def output_folder(out: str | os.PathLike[str], *, kind: str, config: Mapping[str
         Another live run holds the folder's lock.
     """
     out = Path(os.path.abspath(out))
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OutputFolderError(f"{out}: {parent} is a file, not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     fp = fingerprint(kind, config)
     marker = {"kind": kind, "fingerprint": fp, "config": config}
@@ -132,15 +134,15 @@ def output_folder(out: str | os.PathLike[str], *, kind: str, config: Mapping[str
         state, found = _state(out)
         if state == "foreign":
             raise OutputFolderError(
-                errno.EEXIST, "holds files not written by bayeslag; choose a new or empty "
-                "folder (--overwrite only replaces bayeslag result folders)", str(out))
+                f"{out} holds files not written by bayeslag; choose a new or empty folder "
+                "(--overwrite only replaces bayeslag result folders)")
         same = state == "bayeslag" and found is not None and found.get("fingerprint") == fp
         if state == "bayeslag" and not same and not overwrite:
             what = (f"the results of another {found.get('kind', 'bayeslag')} run"
                     if found else "the results of another bayeslag run")
             raise OutputFolderError(
-                errno.EEXIST, f"holds {what}; choose another folder, or replace it as a whole "
-                "with --overwrite (overwrite=True)", str(out))
+                f"{out} holds {what}; choose another folder, or replace it as a whole with "
+                "--overwrite (overwrite=True)")
         if resume and same:
             atomic_write_text(out / MARKER, dumps(marker, indent=2) + "\n")
             yield out

@@ -365,4 +365,6 @@ def check_outputs(paths: Sequence[Any], overwrite: bool, option: str) -> None:
             raise CLIError(f"{option}: {p} exists; pass --overwrite to replace it (it is "
                            "replaced only once the new file is complete)")
         if not p.parent.is_dir():
-            raise CLIError(f"{option} {p}: the folder {p.parent} does not exist")
+            raise CLIError(f"{option} {p}: {p.parent} "
+                           + ("is a file, not a folder" if p.parent.exists() else
+                              "does not exist"))

@@ -116,7 +116,9 @@ def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int,
         return EXIT_OS, ("error: stdout was closed before the output was printed (broken "
                          "pipe); files the command writes are complete")
     if isinstance(exc, FileExistsError):
-        return EXIT_USAGE, f"error: {exc}"
+        return EXIT_USAGE, f"error: {exc if exc.errno is None else _os_text(exc)}"
+    if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:
+        return EXIT_USAGE, f"error: {_os_text(exc)} (shorten the output name)"
     if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)):
         return EXIT_USAGE, f"error: {_os_text(exc)}"
     if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS,

@@ -84,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"{target} exists; pass --overwrite to replace it (it is replaced "
                            "only once the new file is complete)")
     if not out.parent.is_dir():
-        raise CLIError(f"--out {out}: the folder {out.parent} does not exist")
+        raise CLIError(f"--out {out}: {out.parent} "
+                       + ("is a file, not a folder" if out.parent.exists() else
+                          "does not exist"))
     batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
                      num_realizations=args.realizations, mode=args.mode,
                      params=params(args.param) or None)

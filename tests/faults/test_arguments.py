@@ -135,6 +135,12 @@ CASES = [
      ["--lambda-prior"]),
     ("compare-prior-excluded", lambda f, t: [*_compare(f["one"], t), "--lambda-prior",
                                              "loguniform-scale:1:1e10"], ["--lambda-prior"]),
+    ("fit-out-under-a-file", lambda f, t: [*_fit(f["one"], t), "--out",
+                                           str(t / "old.csv" / "fit")], ["old.csv", "is a file"]),
+    ("simulate-out-under-a-file", lambda f, t: [*_simulate(t)[:-1], str(t / "old.csv" / "x.csv")],
+     ["old.csv", "is a file"]),
+    ("simulate-out-name-too-long", lambda f, t: [*_simulate(t)[:-1], str(t / ("x" * 300 + ".csv"))],
+     ["too long"]),
     # kappa
     ("kappa-z-nan", lambda f, t: ["kappa", "--model", "JP", "--z", "nan"], ["finite"]),
     ("kappa-z-word", lambda f, t: ["kappa", "--model", "JP", "--z", "far"], ["far"]),

@@ -146,7 +146,8 @@ def test_kappa_plot_full_disk_keeps_old(disk, cli):
     cli("kappa", "--plot", str(d.path / "fig1.png")).ok()
     d.fill(leave_kib=8)
     before = d.files()
-    _refused(cli("kappa", "--plot", str(d.path / "fig1.png"), "--H0", "70"), d, before,
+    _refused(cli("kappa", "--plot", str(d.path / "fig1.png"), "--H0", "70", "--overwrite"),
+             d, before,
              [NOSPACE])
 
 
