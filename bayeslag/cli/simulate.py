@@ -10,6 +10,7 @@ from bayeslag.cli._common import (
     CLIError,
     card_for_order,
     check_memory,
+    check_outputs,
     finite_float,
     params,
     print_json,
@@ -76,17 +77,7 @@ def run(args: argparse.Namespace) -> int:
         suffix = "".join(out.suffixes)
         stem = out.name[: -len(suffix)] if suffix else out.name
         targets = [out.with_name(f"{stem}_{i:04d}{suffix}") for i in range(args.realizations)]
-    for target in targets:
-        if target.is_dir():
-            raise CLIError(f"--out {target} is a folder; give a file name ending in .fits or "
-                           ".csv")
-        if target.exists() and not args.overwrite:
-            raise CLIError(f"{target} exists; pass --overwrite to replace it (it is replaced "
-                           "only once the new file is complete)")
-    if not out.parent.is_dir():
-        raise CLIError(f"--out {out}: {out.parent} "
-                       + ("is a file, not a folder" if out.parent.exists() else
-                          "does not exist"))
+    check_outputs(targets, args.overwrite, "--out")
     batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
                      num_realizations=args.realizations, mode=args.mode,
                      params=params(args.param) or None)

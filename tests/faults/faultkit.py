@@ -82,3 +82,17 @@ def assert_unchanged(before: dict[str, str], folder: Path) -> None:
     after = snapshot(folder)
     changed = [k for k, v in before.items() if after.get(k) != v]
     assert not changed, f"files changed or lost: {changed}"
+
+
+def fit_argv(events, out, *extra, model="JP", source="grb090510_lat"):
+    """``bayeslag fit`` with the shortest settings that still pass its checks (2 chains)."""
+    return ["fit", "--model", model, "--events", str(events), "--source", source, "--out",
+            str(out), "--num-warmup", "10", "--num-samples", "10", "--num-chains", "2",
+            "--chain-method", "sequential", "--no-progress", "--accept-failed-diagnostics",
+            *extra]
+
+
+def compare_argv(events, out, *extra, source="grb090510_lat"):
+    """``bayeslag compare`` of JP and DSR2 by quadrature (the cheapest evidence)."""
+    return ["compare", "--models", "JP,DSR2", "--evidence", "quadrature", "--events",
+            str(events), "--source", source, "--out", str(out), *extra]

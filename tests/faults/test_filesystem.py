@@ -13,6 +13,8 @@ import json
 
 import pytest
 
+from faults.faultkit import compare_argv, fit_argv
+
 GROUP = "full and read-only filesystems"
 pytestmark = pytest.mark.faults
 
@@ -36,16 +38,7 @@ def _sim(out, *extra):
             *extra]
 
 
-def _fit(events, out, *extra):
-    return ["fit", "--model", "JP", "--events", str(events), "--source", GRB, "--out",
-            str(out), "--num-warmup", "10", "--num-samples", "10", "--num-chains", "2",
-            "--chain-method", "sequential",
-            "--no-progress", "--accept-failed-diagnostics", *extra]
-
-
-def _compare(events, out, *extra):
-    return ["compare", "--models", "JP,DSR2", "--evidence", "quadrature", "--events",
-            str(events), "--source", GRB, "--out", str(out), *extra]
+_fit, _compare = fit_argv, compare_argv
 
 
 def _refused(outcome, disk, before, words):

@@ -18,7 +18,7 @@ import sys
 
 import pytest
 
-from faults.faultkit import assert_unchanged, snapshot
+from faults.faultkit import assert_unchanged, compare_argv, fit_argv, snapshot
 
 GROUP = "output folders"
 pytestmark = pytest.mark.faults
@@ -35,16 +35,7 @@ def events_csv(tmp_path_factory):
     return write_events(simulate(31, GRB, "JP", 0.0).event_list(0), folder / "grb.csv")
 
 
-def _fit(events, out, *extra, model="JP"):
-    return ["fit", "--model", model, "--events", str(events), "--source", GRB, "--out",
-            str(out), "--num-warmup", "10", "--num-samples", "10", "--num-chains", "2",
-            "--chain-method", "sequential",
-            "--no-progress", "--accept-failed-diagnostics", *extra]
-
-
-def _compare(events, out, *extra):
-    return ["compare", "--models", "JP,DSR2", "--evidence", "quadrature", "--events",
-            str(events), "--source", GRB, "--out", str(out), *extra]
+_fit, _compare = fit_argv, compare_argv
 
 
 def _leftovers(folder):
