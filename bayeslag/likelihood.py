@@ -30,11 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bayeslag._internal.registry import card_matches
 from bayeslag.physics import delay
 from bayeslag.sources import (
     AsymmetricGaussianPulses,
     GaussianPulses,
     PowerLawDecay,
+    SmoothedBlocks,
     SourceCard,
     SourceModel,
     Tabulated,
@@ -105,6 +107,8 @@ def template_log_density(template: Any, t: jax.Array) -> jax.Array:
     if isinstance(template, Tabulated):
         dens = template.density(t)
         return jnp.where(dens > 0, jnp.log(jnp.where(dens > 0, dens, 1.0)), -jnp.inf)
+    if isinstance(template, SmoothedBlocks):
+        return template.log_density(t)
     raise TypeError(f"unknown template type {type(template).__name__}")
 
 
@@ -153,6 +157,10 @@ def _template_features(template: Any) -> jax.Array:
         return jnp.asarray(template.t_start, dtype=jnp.float64) * jnp.asarray(_POWER_FEATURES)
     if isinstance(template, Tabulated):
         return jnp.asarray(template.edges, dtype=jnp.float64)
+    if isinstance(template, SmoothedBlocks):  # a smoothed step bends within ±4 widths
+        edges = jnp.asarray(template.edges, dtype=jnp.float64)
+        s = jnp.asarray(template.smoothing, dtype=jnp.float64)
+        return (edges[:, None] + s * jnp.asarray((-4.0, -1.5, 0.0, 1.5, 4.0))).reshape(-1)
     raise TypeError(f"unknown template type {type(template).__name__}")
 
 
@@ -359,7 +367,7 @@ def event_data(events: Any, source: SourceCard, *, on_outside: str = "raise",
     if not isinstance(events, EventList):
         raise TypeError(f"expected an EventList, got {type(events).__name__}")
     src = getattr(events.meta, "source", "")
-    if src and src != source.name and source.name not in src:
+    if src and not card_matches(source, src):
         raise EventSourceMismatch(
             f"events of source '{src}' ({events.meta.origin or 'events'}) cannot be analysed "
             f"with the source card '{source.name}'; pass the matching --source")

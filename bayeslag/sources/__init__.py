@@ -12,9 +12,11 @@ can become a (nuisance) parameter and be differentiated:
 
 templates (unnormalised emission-time profiles C(t) [arbitrary units])
     :class:`GaussianPulses`, :class:`AsymmetricGaussianPulses`, :class:`PowerLawDecay`,
-    :class:`Tabulated`; each has ``density(t)``, ``antiderivative(t)`` = ∫_{-∞}^t C (closed
-    form), ``integral(a, b)`` (tail-stable), ``total()`` and ``sample(key, shape, lo, hi)``
-    (exact draws from C restricted to [lo, hi]).
+    :class:`Tabulated`, :class:`SmoothedBlocks` (blocks convolved with a Gaussian, the
+    template :mod:`bayeslag.building.templates` builds from photon times); each has
+    ``density(t)``, ``antiderivative(t)`` = ∫_{-∞}^t C (closed form), ``integral(a, b)``
+    (tail-stable), ``total()`` and ``sample(key, shape, lo, hi)`` (exact draws from C
+    restricted to [lo, hi]).
 spectra (normalised on [e_min, e_max])
     :class:`PowerLaw`, :class:`PowerLawCutoff`; each has ``pdf``, ``log_pdf``, ``cdf`` and
     ``sample(key, shape)`` (exact).
@@ -59,6 +61,7 @@ from bayeslag.sources.templates import (
     AsymmetricGaussianPulses,
     GaussianPulses,
     PowerLawDecay,
+    SmoothedBlocks,
     Tabulated,
     Template,
 )
@@ -70,6 +73,7 @@ __all__ = [
     "PowerLaw",
     "PowerLawCutoff",
     "PowerLawDecay",
+    "SmoothedBlocks",
     "SourceCard",
     "SourceModel",
     "Spectrum",

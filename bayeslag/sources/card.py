@@ -29,16 +29,24 @@ file and the key):
   resolves, wider is flat); amplitudes and table heights ≤ 1e30 (:data:`AMPLITUDE_MAX`, with
   amplitudes ≥ 1e-30); at most 1000 pulses (:data:`MAX_PULSES`) and 10^5 table bins
   (:data:`MAX_BINS`);
+* ``smoothed_blocks`` templates: edges and heights as for ``tabulated`` (at most 10^5 blocks,
+  heights non-negative with one positive, the blocks overlapping the window), ``smoothing`` in
+  [1e-6, 1e3] × (t_max − t_min) like a pulse width;
 * ``t_start`` of a power-law decay in [1e-6 s, t_max) (:data:`T_START_MIN`: t^−index stays
   below 1e60);
 * background fractions in [0, 1) with sum < 1, at most 16 backgrounds
-  (:data:`MAX_BACKGROUNDS`).
+  (:data:`MAX_BACKGROUNDS`);
+* the optional ``[provenance]`` table (how the card was built: command, selection, fitted
+  values with uncertainties) is free-form: nested tables and arrays of strings, integers,
+  finite floats and booleans (no dates), at most :data:`MAX_PROVENANCE_CHARS` characters as
+  JSON; it is kept as text on :attr:`SourceCard.provenance` and never evaluated.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
+import json
 import math
 import re
 from pathlib import Path
@@ -64,6 +72,7 @@ from bayeslag.sources.templates import (
     AsymmetricGaussianPulses,
     GaussianPulses,
     PowerLawDecay,
+    SmoothedBlocks,
     Tabulated,
 )
 
@@ -74,6 +83,7 @@ __all__ = [
     "MAX_BACKGROUNDS",
     "MAX_BINS",
     "MAX_EVENTS",
+    "MAX_PROVENANCE_CHARS",
     "MAX_PULSES",
     "MIN_ACCEPTANCE",
     "REDSHIFT_RANGE",
@@ -114,11 +124,14 @@ MAX_BINS = 100_000
 T_START_MIN = 1e-6
 #: Most background components.
 MAX_BACKGROUNDS = 16
+#: Longest ``[provenance]`` table, in characters of its JSON text.
+MAX_PROVENANCE_CHARS = 1_000_000
 _CUTOFF_MIN = 0.1  # e_cut >= _CUTOFF_MIN × e_min
 
 _CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
-             "note", "references", "aliases", "window", "signal", "backgrounds"}
+             "note", "references", "aliases", "window", "signal", "backgrounds",
+             "provenance"}
 _TOP_REQUIRED = {"name", "redshift", "num_events", "window", "signal"}
 _WINDOW_KEYS = {"t_min", "t_max", "e_min", "e_max"}
 _SIGNAL_KEYS = {"template", "spectrum"}
@@ -129,6 +142,7 @@ _TEMPLATE_KEYS: dict[str, tuple[str, ...]] = {
     "asymmetric_gaussians": ("peaks", "sigma_rise", "sigma_decay", "amplitudes"),
     "power_law_decay": ("index", "t_start"),
     "tabulated": ("edges", "heights"),
+    "smoothed_blocks": ("edges", "heights", "smoothing"),
 }
 _SPECTRUM_KEYS: dict[str, tuple[str, ...]] = {
     "power_law": ("index",),
@@ -184,6 +198,62 @@ def _get_kind(path: Path, table: dict[str, Any], where: str, kinds: dict[str, An
     return kind
 
 
+def _parse_table(path: Path, table: dict[str, Any], where: str, t_min: float,
+                 t_max: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Edges and heights of a ``tabulated`` or ``smoothed_blocks`` template, validated."""
+    edges = _get_float_list(path, table, "edges", where, MAX_BINS + 1)
+    heights = _get_float_list(path, table, "heights", where, MAX_BINS + 1)
+    if len(edges) != len(heights) + 1:
+        raise CardError(path, f"{where}heights", f"expected len(edges) − 1 = "
+                        f"{len(edges) - 1} heights, got {len(heights)}")
+    if any(b <= a for a, b in itertools.pairwise(edges)):
+        raise CardError(path, f"{where}edges", "expected strictly increasing edges")
+    if any(h < 0 for h in heights) or not any(h > 0 for h in heights):
+        raise CardError(path, f"{where}heights", "expected non-negative heights, "
+                        "at least one positive")
+    _check_each(path, edges, f"{where}edges", -TIME_MAX, TIME_MAX,
+                f"times are limited to ±{TIME_MAX:g} s")
+    _check_each(path, heights, f"{where}heights", 0.0, AMPLITUDE_MAX,
+                "heights are relative; keep them within float64 when multiplied by "
+                "bin widths")
+    if edges[0] >= t_max or edges[-1] <= t_min:
+        raise CardError(path, f"{where}edges", f"the table [{edges[0]}, {edges[-1]}] s "
+                        f"does not overlap the window [{t_min}, {t_max}] s")
+    return edges, heights
+
+
+def _provenance_value(path: Path, value: Any, key: str) -> Any:
+    """``value`` checked to be strings, ints, finite floats, bools, lists and tables only."""
+    if isinstance(value, dict):
+        return {str(k): _provenance_value(path, v, f"{key}.{k}") for k, v in value.items()}
+    if isinstance(value, list):
+        return [_provenance_value(path, v, f"{key}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, float) and not math.isfinite(value):
+        raise CardError(path, key, f"expected a finite number, got {value!r}")
+    if isinstance(value, str | bool | int | float):
+        return value
+    raise CardError(path, key, f"expected a string, number, boolean, array or table, got "
+                    f"{type(value).__name__} {_short(value)}")
+
+
+def _parse_provenance(path: Path, data: dict[str, Any]) -> str:
+    """The ``[provenance]`` table as canonical JSON text ("" when absent)."""
+    if "provenance" not in data:
+        return ""
+    raw = data["provenance"]
+    if not isinstance(raw, dict):
+        raise CardError(path, "provenance", f"expected a table [provenance], got "
+                        f"{type(raw).__name__} {_short(raw)}")
+    # depth is bounded by read_toml (MAX_DEPTH levels), so this recursion is too
+    text = json.dumps(_provenance_value(path, raw, "provenance"), sort_keys=True,
+                      ensure_ascii=False, separators=(",", ":"))
+    if len(text) > MAX_PROVENANCE_CHARS:
+        raise CardError(path, "provenance", f"the table holds {len(text)} characters as JSON, "
+                        f"more than {MAX_PROVENANCE_CHARS}: keep provenance to what rebuilds "
+                        "the card")
+    return text
+
+
 def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: float) -> Any:
     where = "signal.template."
     kind = _get_kind(path, table, where, _TEMPLATE_KEYS)
@@ -200,27 +270,20 @@ def _parse_template(path: Path, table: dict[str, Any], t_min: float, t_max: floa
                     f"a decay t^-index starting earlier than {T_START_MIN:g} s after the "
                     "trigger is not resolved by any instrument", closed=(True, False))
         return PowerLawDecay(index=index, t_start=t_start)
-    maximum = MAX_BINS + 1 if kind == "tabulated" else MAX_PULSES
-    lists = {k: _get_float_list(path, table, k, where, maximum) for k in keys}
-    if kind == "tabulated":
-        edges, heights = lists["edges"], lists["heights"]
-        if len(edges) != len(heights) + 1:
-            raise CardError(path, f"{where}heights", f"expected len(edges) − 1 = "
-                            f"{len(edges) - 1} heights, got {len(heights)}")
-        if any(b <= a for a, b in itertools.pairwise(edges)):
-            raise CardError(path, f"{where}edges", "expected strictly increasing edges")
-        if any(h < 0 for h in heights) or not any(h > 0 for h in heights):
-            raise CardError(path, f"{where}heights", "expected non-negative heights, "
-                            "at least one positive")
-        _check_each(path, edges, f"{where}edges", -TIME_MAX, TIME_MAX,
-                    f"times are limited to ±{TIME_MAX:g} s")
-        _check_each(path, heights, f"{where}heights", 0.0, AMPLITUDE_MAX,
-                    "heights are relative; keep them within float64 when multiplied by "
-                    "bin widths")
-        if edges[0] >= t_max or edges[-1] <= t_min:
-            raise CardError(path, f"{where}edges", f"the table [{edges[0]}, {edges[-1]}] s "
-                            f"does not overlap the window [{t_min}, {t_max}] s")
-        return Tabulated(edges=edges, heights=heights)
+    if kind in ("tabulated", "smoothed_blocks"):
+        edges, heights = _parse_table(path, table, where, t_min, t_max)
+        if kind == "tabulated":
+            return Tabulated(edges=edges, heights=heights)
+        smoothing = get_float(path, table, "smoothing", where)
+        _require_positive(path, smoothing, f"{where}smoothing")
+        duration = t_max - t_min
+        check_range(path, f"{where}smoothing", smoothing, WIDTH_RANGE[0] * duration,
+                    WIDTH_RANGE[1] * duration, f"the smoothing width must lie within "
+                    f"[{WIDTH_RANGE[0]:g}, {WIDTH_RANGE[1]:g}] × the window duration "
+                    f"{duration:g} s (narrower is a step no instrument resolves, wider is "
+                    "flat)")
+        return SmoothedBlocks(edges=edges, heights=heights, smoothing=smoothing)
+    lists = {k: _get_float_list(path, table, k, where, MAX_PULSES) for k in keys}
     lengths = {k: len(v) for k, v in lists.items()}
     if len(set(lengths.values())) != 1:
         first = keys[0]
@@ -381,6 +444,7 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
         note=get_str(path, data, "note", default=""),
         path=str(path),
         aliases=tuple(aliases),
+        provenance=_parse_provenance(path, data),
     )
 
 

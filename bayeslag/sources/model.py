@@ -7,6 +7,7 @@ NamedTuples of plain Python floats and tuples; :meth:`SourceCard.model` turns it
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -19,6 +20,7 @@ from bayeslag.sources.templates import (
     AsymmetricGaussianPulses,
     GaussianPulses,
     PowerLawDecay,
+    SmoothedBlocks,
     Tabulated,
 )
 
@@ -28,7 +30,8 @@ __all__ = [
 ]
 
 _TEMPLATE_KIND_OF = {GaussianPulses: "gaussians", AsymmetricGaussianPulses: "asymmetric_gaussians",
-                     PowerLawDecay: "power_law_decay", Tabulated: "tabulated"}
+                     PowerLawDecay: "power_law_decay", Tabulated: "tabulated",
+                     SmoothedBlocks: "smoothed_blocks"}
 _SPECTRUM_KIND_OF = {PowerLaw: "power_law", PowerLawCutoff: "power_law_cutoff"}
 
 
@@ -42,6 +45,7 @@ class SourceModel(NamedTuple):
     Attributes
     ----------
     template : GaussianPulses | AsymmetricGaussianPulses | PowerLawDecay | Tabulated
+               | SmoothedBlocks
         Emission-time profile C(t) of the signal.
     spectrum : PowerLaw | PowerLawCutoff
         Signal spectrum Γ_s(E), normalised on the energy window.
@@ -99,6 +103,7 @@ class SourceCard:
     e_ref : float [TeV]
         Reference energy of the delay (0 unless stated).
     template : GaussianPulses | AsymmetricGaussianPulses | PowerLawDecay | Tabulated
+               | SmoothedBlocks
         With float/tuple fields.
     spectrum : PowerLaw | PowerLawCutoff
     backgrounds : tuple of (name, fraction, spectrum)
@@ -109,6 +114,13 @@ class SourceCard:
         What the values approximate or follow.
     path : str
         The card file.
+    aliases : tuple of str
+        Other names the card is found by.
+    provenance : str
+        The card's free-form ``[provenance]`` table (how it was built: command, selection,
+        fitted values with uncertainties) as canonical JSON text (sorted keys, so equal tables
+        give equal cards); ``""`` when the card has none. Never evaluated; read it with
+        :attr:`provenance_table`.
     """
 
     name: str
@@ -129,6 +141,12 @@ class SourceCard:
     note: str = ""
     path: str = ""
     aliases: tuple[str, ...] = ()
+    provenance: str = ""
+
+    @property
+    def provenance_table(self) -> dict[str, Any]:
+        """The ``[provenance]`` table as a dict ({} when the card has none)."""
+        return json.loads(self.provenance) if self.provenance else {}
 
     @property
     def signal_fraction(self) -> float:

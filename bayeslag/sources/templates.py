@@ -1,24 +1,28 @@
 """Emission-time templates C(t): unnormalised profiles [arbitrary units] as jnp pytrees.
 
-:class:`GaussianPulses`, :class:`AsymmetricGaussianPulses`, :class:`PowerLawDecay` and
-:class:`Tabulated` are ``NamedTuple`` pytrees with pure ``jax.numpy`` methods, so every field
-can become a (nuisance) parameter and be differentiated. Each has ``density(t)``,
-``antiderivative(t)`` = ∫_{-∞}^t C (closed form), ``integral(a, b)`` (tail-stable),
-``total()`` and ``sample(key, shape, lo, hi)`` (exact draws from C restricted to [lo, hi]).
-:data:`Template` is their union.
+:class:`GaussianPulses`, :class:`AsymmetricGaussianPulses`, :class:`PowerLawDecay`,
+:class:`Tabulated` and :class:`SmoothedBlocks` are ``NamedTuple`` pytrees with pure
+``jax.numpy`` methods, so every field can become a (nuisance) parameter and be
+differentiated. Each has ``density(t)``, ``antiderivative(t)`` = ∫_{-∞}^t C (closed form),
+``integral(a, b)`` (tail-stable), ``total()`` and ``sample(key, shape, lo, hi)`` (exact
+draws from C restricted to [lo, hi]);
+:class:`SmoothedBlocks` (a Bayesian-blocks light curve convolved with a Gaussian, the template
+built from photon times) also has a log-space ``log_density``. :data:`Template` is their union.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import ndtr
+from jax.scipy.special import log_ndtr, ndtr
 
 from bayeslag.sources.numerics import (
     SQRT_2PI,
+    choose,
     f64,
     log1p_frac,
     phi_diff,
@@ -31,8 +35,10 @@ __all__ = [
     "AsymmetricGaussianPulses",
     "GaussianPulses",
     "PowerLawDecay",
+    "SmoothedBlocks",
     "Tabulated",
     "Template",
+    "smoothed_step_tail",
 ]
 
 
@@ -311,4 +317,154 @@ class Tabulated(NamedTuple):
         return jnp.clip(t, lo_c, hi_c)
 
 
-Template = GaussianPulses | AsymmetricGaussianPulses | PowerLawDecay | Tabulated
+# The smoothed-step tail g(x) = G(−x) = ∫_{-∞}^{−x} Φ = φ(x) − x Q(x) (x ≥ 0), with
+# G(z) = z Φ(z) + φ(z): below _G_SWITCH the direct form (its cancellation costs ≤ 4e-14
+# relative there), above it the continued fraction of the Mills ratio Q/φ = 1/(x + U_1),
+# U_n = n/(x + U_{n+1}), which gives g = φ U_1/(x + U_1) without cancellation; _G_TERMS terms
+# reach 6e-15 relative at x = 4 and better beyond (checked against scipy quad).
+_G_SWITCH = 4.0
+_G_TERMS = 32
+_INV_SQRT_2PI = 1.0 / SQRT_2PI
+# bisection steps of the smoothed-blocks sampler: the bracket [lo, hi] shrinks to 2^-64 of
+# its width, below float64 resolution of any time in it
+_BISECT_STEPS = 64
+
+
+def smoothed_step_tail(x: jax.Array) -> jax.Array:
+    """g(x) = ∫_x^∞ Q(v) dv = φ(x) − x Q(x) for x ≥ 0, with full relative precision in the tail.
+
+    Q = 1 − Φ. ``x`` must be ≥ 0 (callers pass |z|); underflows to 0 beyond x ≈ 38.
+    """
+    x = f64(x)
+    phi = jnp.exp(-0.5 * x * x) * _INV_SQRT_2PI
+    direct = phi - x * ndtr(-x)
+    xs = jnp.where(x >= _G_SWITCH, x, _G_SWITCH)  # keeps the unused branch finite
+    u = jnp.zeros_like(xs)
+    for n in range(_G_TERMS, 1, -1):
+        u = n / (xs + u)
+    u1 = 1.0 / (xs + u)
+    tail = phi * u1 / (xs + u1)
+    return jnp.where(x >= _G_SWITCH, tail, direct)
+
+
+def _log1mexp(x: jax.Array) -> jax.Array:
+    """log(1 − e^x) for x < 0, accurate for x near 0 and very negative."""
+    return jnp.where(x > -math.log(2.0), jnp.log(-jnp.expm1(x)), jnp.log1p(-jnp.exp(x)))
+
+
+class SmoothedBlocks(NamedTuple):
+    """Blocks of constant rate convolved with a Gaussian of width ``smoothing`` (a pytree).
+
+    C(t) = Σ_k h_k [Φ((t − a_k)/s) − Φ((t − b_k)/s)] with blocks [a_k, b_k] = [edges[k],
+    edges[k+1]] (a Bayesian-blocks light curve, continuous and strictly positive everywhere).
+    With G(z) = z Φ(z) + φ(z) = z⁺ + g(|z|) the antiderivative is
+
+        A(t) = Σ_k h_k [clip(t, a_k, b_k) − a_k + s (g(|z_a|) − g(|z_b|))]
+
+    (:func:`smoothed_step_tail` for g), so windows far from every edge keep full relative
+    precision: the linear part is the exact overlap of the window with the block, and only the
+    small, positive tails g enter as differences.
+
+    Attributes
+    ----------
+    edges : array (K+1,) [s]
+        Strictly increasing block edges.
+    heights : array (K,)
+        Non-negative block heights (e.g. a rate in counts/s), at least one positive.
+    smoothing : float [s]
+        Width s > 0 of the Gaussian.
+    """
+
+    edges: Any
+    heights: Any
+    smoothing: Any
+
+    def _params(self) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+        edges = f64(self.edges)
+        return edges[:-1], edges[1:], f64(self.heights), f64(self.smoothing)
+
+    def density(self, t: jax.Array) -> jax.Array:
+        """C(t) = Σ_k h_k [Φ(z_a) − Φ(z_b)] (upper-tail windows use Q = 1 − Φ)."""
+        a, b, h, s = self._params()
+        t = f64(t)[..., None]
+        return jnp.sum(h * phi_diff((t - b) / s, (t - a) / s), axis=-1)
+
+    def log_density(self, t: jax.Array) -> jax.Array:
+        """Log C(t) in log space (log Φ differences, log-sum-exp over blocks): finite far out."""
+        a, b, h, s = self._params()
+        t = f64(t)[..., None]
+        za, zb = (t - a) / s, (t - b) / s  # za > zb
+        upper = (za + zb) > 0.0
+        # upper: log[Q(zb) − Q(za)]; lower: log[Φ(za) − Φ(zb)]; unused branches get safe inputs
+        ua, ub = jnp.where(upper, za, 1.0), jnp.where(upper, zb, 0.0)
+        la, lb = jnp.where(upper, 0.0, za), jnp.where(upper, -1.0, zb)
+        log_up = log_ndtr(-ub) + _log1mexp(log_ndtr(-ua) - log_ndtr(-ub))
+        log_lo = log_ndtr(la) + _log1mexp(log_ndtr(lb) - log_ndtr(la))
+        pos = h > 0.0
+        log_h = jnp.where(pos, jnp.log(jnp.where(pos, h, 1.0)), -jnp.inf)
+        return jax.nn.logsumexp(log_h + jnp.where(upper, log_up, log_lo), axis=-1)
+
+    def _block_integrals(self, lo: jax.Array, hi: jax.Array) -> jax.Array:
+        """∫_lo^hi of each block's term, shape (..., K) (signed: hi < lo gives minus)."""
+        a, b, h, s = self._params()
+        lo, hi = f64(lo)[..., None], f64(hi)[..., None]
+        overlap = jnp.clip(hi, a, b) - jnp.clip(lo, a, b)
+        g = smoothed_step_tail
+        tails = (g(jnp.abs(hi - a) / s) - g(jnp.abs(lo - a) / s)
+                 - g(jnp.abs(hi - b) / s) + g(jnp.abs(lo - b) / s))
+        return h * (overlap + s * tails)
+
+    def antiderivative(self, t: jax.Array) -> jax.Array:
+        """∫_{-∞}^t C = Σ_k h_k [clip(t, a_k, b_k) − a_k + s (g(|z_a|) − g(|z_b|))]."""
+        a, b, h, s = self._params()
+        t = f64(t)[..., None]
+        g = smoothed_step_tail
+        per = jnp.clip(t, a, b) - a + s * (g(jnp.abs(t - a) / s) - g(jnp.abs(t - b) / s))
+        return jnp.sum(h * per, axis=-1)
+
+    def integral(self, a: jax.Array, b: jax.Array) -> jax.Array:
+        """∫_a^b C, broadcasting; per block the exact overlap plus tail differences."""
+        return jnp.sum(self._block_integrals(a, b), axis=-1)
+
+    def total(self) -> jax.Array:
+        """∫ C = Σ_k h_k (b_k − a_k) (the smoothing conserves mass)."""
+        _, _, h, _ = self._params()
+        return jnp.sum(h * jnp.diff(f64(self.edges)))
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...], lo: jax.Array,
+               hi: jax.Array) -> jax.Array:
+        """Exact draws from C restricted to [lo, hi] [s] (lo, hi finite scalars).
+
+        A block is chosen ∝ its exact mass in [lo, hi]; inside it the block's own CDF on
+        [lo, hi] (the closed-form integral, monotone) is inverted by 64 bisection steps, which
+        shrink the bracket to 2^-64 of the window, below float64 resolution: inversion, not
+        rejection, so there is no acceptance loop and no loss far in the tails.
+        """
+        a, b, h, s = self._params()
+        lo, hi = f64(lo), f64(hi)
+        k_block, k_u = jax.random.split(key)
+        masses = self._block_integrals(lo, hi)
+        block = choose(k_block, masses, tuple(shape))
+        ak, bk = a[block], b[block]
+        g = smoothed_step_tail
+        g_lo = g(jnp.abs(lo - ak) / s) - g(jnp.abs(lo - bk) / s)
+
+        def partial_mass(t: jax.Array) -> jax.Array:  # ∫_lo^t of the block's term / h_k
+            return (jnp.clip(t, ak, bk) - jnp.clip(lo, ak, bk)
+                    + s * (g(jnp.abs(t - ak) / s) - g(jnp.abs(t - bk) / s) - g_lo))
+
+        target = uniform(k_u, tuple(shape)) * (masses[block] / h[block])
+
+        def step(_: int, bracket: tuple[jax.Array, jax.Array]) -> tuple[jax.Array, jax.Array]:
+            left, right = bracket
+            mid = 0.5 * (left + right)
+            below = partial_mass(mid) < target
+            return jnp.where(below, mid, left), jnp.where(below, right, mid)
+
+        start = (jnp.full(tuple(shape), lo), jnp.full(tuple(shape), hi))
+        left, right = jax.lax.fori_loop(0, _BISECT_STEPS, step, start)
+        return jnp.clip(0.5 * (left + right), lo, hi)
+
+
+Template = (GaussianPulses | AsymmetricGaussianPulses | PowerLawDecay | Tabulated
+            | SmoothedBlocks)
