@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bayeslag.cli._common import check_outputs, finite_float, print_json, read_event_file
+from bayeslag.cli._common import (
+    CLIError,
+    check_outputs,
+    finite_float,
+    print_json,
+    read_event_file,
+)
+from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
 __all__ = ["register", "run"]
 
@@ -18,13 +25,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("events", help="summary of an event file (FITS DL3/FT1, CSV); several "
                        "DL3 runs are concatenated")
     p.add_argument("path", nargs="+")
-    p.add_argument("--on-region", type=finite_float, default=None, metavar="DEG",
-                   help="keep events within DEG of the source position (DL3 RA_OBJ/DEC_OBJ)")
-    p.add_argument("--t-start", type=finite_float, default=None, help="time window start [s]")
-    p.add_argument("--t-stop", type=finite_float, default=None, help="time window stop [s]")
+    p.add_argument("--t-start", type=finite_float, default=None,
+                   help="time window start [s, in the file's frame]; not with --t-window")
+    p.add_argument("--t-stop", type=finite_float, default=None,
+                   help="time window stop [s, in the file's frame]; not with --t-window")
+    p.add_argument("--out", metavar="PATH", default=None,
+                   help="write the selected events (CSV or FITS by the extension), atomically")
     p.add_argument("--light-curve", metavar="PATH", help="write a light curve (PNG and PDF)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace existing --light-curve files (PNG, PDF, provenance)")
+                   help="replace existing --out and --light-curve files (PNG, PDF, "
+                   "provenance)")
     p.add_argument("--bin-width", type=finite_float, default=300.0, help="light-curve bin [s]")
     p.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
                    help="rows with NaN/inf times or non-positive energies: error (default) or "
@@ -32,15 +42,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-unit", default=None, help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")
+    p.add_argument("--direction-unit", default=None,
+                   help="unit of the RA/DEC columns if the file has none (e.g. deg)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_selection_options(p)
     p.set_defaults(run_command=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Read, select and summarise the events; optionally draw their light curve."""
-    from bayeslag.events import read_dl3_runs, select_on_region, select_time, summarize
+    from bayeslag.events import read_dl3_runs, select_time, summarize, write_events
 
     paths = args.path
+    if (args.t_start is not None or args.t_stop is not None) and (
+            args.t_window is not None or args.reference_time is not None):
+        raise CLIError("--t-start/--t-stop (in the file's frame) cannot be combined with "
+                       "--t-window/--reference-time; use --t-window LO:HI")
+    if args.out:
+        check_outputs([args.out], args.overwrite, "--out")
     if args.light_curve:
         lc = Path(args.light_curve)
         check_outputs([lc.with_suffix(".png"), lc.with_suffix(".pdf"),
@@ -50,13 +69,19 @@ def run(args: argparse.Namespace) -> int:
         events = read_dl3_runs(paths)
     else:
         events = read_event_file(paths[0], args)
-    if args.on_region is not None:
-        events, _ = select_on_region(events, args.on_region)
+    reports: list = []
+    events = apply_selection_args(events, args, reports)
     if args.t_start is not None or args.t_stop is not None:
         t = events.time
         events, _ = select_time(events, t.min() if args.t_start is None else args.t_start,
                                 t.max() if args.t_stop is None else args.t_stop)
     summary = summarize(events)
+    if reports:
+        summary["selection_steps"] = [
+            {"selection": r.selection, "criterion": r.criterion, "num_before": r.num_before,
+             "num_kept": r.num_kept, "num_dropped": r.num_dropped} for r in reports]
+    if args.out:
+        summary["written"] = str(write_events(events, args.out, overwrite=args.overwrite))
     if args.light_curve:
         from bayeslag._internal.jsonio import write_provenance
         from bayeslag.report.figures import plot_light_curve
@@ -69,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         summary["light_curve"] = [str(w) for w in written]
         lc = Path(args.light_curve)
         write_provenance(lc.with_name(lc.stem + ".provenance.json"),
-                         config={"paths": paths, "on_region_deg": args.on_region,
+                         config={"paths": paths, "on_region": args.on_region,
                                  "bin_width_s": args.bin_width, "t_start": args.t_start,
                                  "t_stop": args.t_stop})
     if args.json:

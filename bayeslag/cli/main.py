@@ -6,10 +6,11 @@ import argparse
 import contextlib
 import errno
 import os
+import re
 import sys
 import warnings
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from bayeslag.cli import (
     compare,
@@ -21,6 +22,7 @@ from bayeslag.cli import (
     models,
     reproduce,
     simulate,
+    source,
     sources,
 )
 from bayeslag.cli._common import CLIError, cli_message
@@ -39,7 +41,15 @@ EXIT_INTERNAL = 70
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line on stderr (exit 2)."""
+    """An argument parser whose usage errors are one line on stderr (exit 2).
+
+    A value that starts with a minus sign and a digit and holds a colon (a range such as
+    ``--t-window -1:5``) is read as a value, as negative numbers are, not as an option.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-\.?\d[^\s=]*:")
 
     def error(self, message: str) -> NoReturn:
         """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit with status 2."""
@@ -47,7 +57,7 @@ class Parser(argparse.ArgumentParser):
 
 
 #: The command modules in the order ``bayeslag --help`` lists them.
-COMMANDS = (models, kappa, sources, simulate, events, limits, coverage, fit, compare,
+COMMANDS = (models, kappa, sources, simulate, events, source, limits, coverage, fit, compare,
             reproduce)
 
 

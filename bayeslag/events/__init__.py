@@ -57,9 +57,14 @@ from bayeslag.events.container import (
 from bayeslag.events.fits import FERMI_MJDREF
 from bayeslag.events.readwrite import read_dl3_runs, read_events, write_events
 from bayeslag.events.selection import (
+    Selection,
+    SelectionError,
     angular_separation_deg,
+    apply_selection,
+    lat_psf_radius_deg,
     select_energy,
     select_on_region,
+    select_psf_region,
     select_time,
 )
 from bayeslag.events.summary import light_curve, summarize
@@ -73,13 +78,18 @@ __all__ = [
     "EventList",
     "EventListError",
     "EventMeta",
+    "Selection",
+    "SelectionError",
     "SelectionReport",
     "angular_separation_deg",
+    "apply_selection",
+    "lat_psf_radius_deg",
     "light_curve",
     "read_dl3_runs",
     "read_events",
     "select_energy",
     "select_on_region",
+    "select_psf_region",
     "select_time",
     "summarize",
     "validate",

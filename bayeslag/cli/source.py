@@ -1,0 +1,247 @@
+"""``bayeslag source build``: a source card (and its event list) from photon data.
+
+Reads one photon list (CSV, FT1) or several DL3 runs (globs allowed; they form one source),
+selects them (``--ra/--dec``, ``--on-region``, ``--reference-time``, ``--t-window``,
+``--e-range``), builds the emission-time template from the ``--template-band`` photons, fits
+the spectrum of the ``--fit-band`` photons, estimates the background, and writes the card
+(``--out``, TOML with a ``[provenance]`` table) and the fit-band events (``--events-out``,
+times relative to the reference, ``# source: NAME``) so that ``bayeslag limits --events
+EVENTS --source CARD`` runs directly. The template photons are excluded from the lag fit
+(disjoint bands) unless ``--keep-template-band``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from bayeslag.cli._common import (
+    CLIError,
+    check_outputs,
+    cli_message,
+    finite_float,
+    print_json,
+    seed,
+    table,
+)
+from bayeslag.cli._selection import (
+    OPTION_OF_FIELD,
+    add_selection_options,
+    parse_range,
+    selection_cli_error,
+    selection_from_args,
+)
+
+__all__ = ["register", "run"]
+
+_HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
+                     "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
+#: The option of each BuildError field.
+_BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
+                  "fit_band": "--fit-band", "spectrum": "--spectrum",
+                  "background": "--background", "annulus": "--annulus",
+                  "off_pulse": "--off-pulse", "redshift": "--redshift",
+                  "t_window": "--t-window", "events_out": "--events-out",
+                  **OPTION_OF_FIELD}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``source`` command and its ``build`` action."""
+    p = sub.add_parser("source", help="build a source card from photon data (source build)")
+    actions = p.add_subparsers(dest="source_action", metavar="ACTION")
+    b = actions.add_parser("build", help="select photons, build the template, fit the "
+                           "spectrum and background, write the card and the events")
+    b.add_argument("--events", action="append", required=True, metavar="PATH|'GLOB'",
+                   help="event file (CSV, FT1, DL3) or quoted glob; several DL3 runs form "
+                   "one source")
+    b.add_argument("--time-unit", default=None, help="unit of a CSV's time column if none")
+    b.add_argument("--energy-unit", default=None,
+                   help="unit of a CSV's energy column if none")
+    b.add_argument("--direction-unit", default=None,
+                   help="unit of a CSV's RA/DEC columns if none (e.g. deg)")
+    b.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
+                   help="rows with NaN/inf or non-positive values: error (default) or drop")
+    b.add_argument("--name", required=True, help="card name")
+    b.add_argument("--title", default="", help="card title (default: the name)")
+    b.add_argument("--note", default="", help="card note (default: a generated sentence)")
+    b.add_argument("--redshift", required=True, type=finite_float, metavar="Z")
+    add_selection_options(b)
+    b.add_argument("--template-band", required=True, metavar="LO:HI",
+                   help="energy band of the template photons [TeV]")
+    b.add_argument("--fit-band", required=True, metavar="LO:HI",
+                   help="energy band of the lag fit [TeV] (the card's e_min:e_max)")
+    b.add_argument("--template", choices=("kde", "blocks", "pulses"), default="kde",
+                   help="template kind (default kde)")
+    b.add_argument("--template-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="further build_template argument (number or text), repeatable")
+    b.add_argument("--seed", type=seed, default=0, help="seed of the template builder (0)")
+    b.add_argument("--keep-template-band", action="store_true",
+                   help="allow overlapping bands: keep the template photons in the lag fit")
+    b.add_argument("--spectrum", choices=("power_law", "power_law_cutoff"),
+                   default="power_law")
+    b.add_argument("--background", choices=("auto", "reflected", "annulus", "off-pulse",
+                                            "none"), default="auto",
+                   help="auto: reflected for DL3 runs with a fixed --on-region, annulus for "
+                   "other lists with an ON region, else none")
+    b.add_argument("--annulus", default="5:10", metavar="IN:OUT",
+                   help="off-source annulus radii [deg] (5:10)")
+    b.add_argument("--off-pulse", default=None, metavar="LO:HI",
+                   help="off-pulse interval [s] relative to the reference (--background "
+                   "off-pulse)")
+    b.add_argument("--out", required=True, metavar="CARD.toml", help="card to write")
+    b.add_argument("--events-out", default=None, metavar="EVENTS.csv",
+                   help="write the fit-band ON events (CSV or FITS)")
+    b.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(run_command=run)
+    p.set_defaults(run_command=_no_action)
+
+
+def _no_action(args: argparse.Namespace) -> int:
+    raise CLIError("give an action: bayeslag source build ... (see bayeslag source --help)")
+
+
+def _template_options(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise CLIError(f"--template-option expects NAME=VALUE, got {item!r}")
+        name, value = (s.strip() for s in item.split("=", 1))
+        if not name.isidentifier():
+            raise CLIError(f"--template-option {item}: {name!r} is not an argument name")
+        try:
+            out[name] = int(value)
+        except ValueError:
+            try:
+                out[name] = float(value)
+            except ValueError:
+                out[name] = value
+    return out
+
+
+def _build_error(exc: Any) -> CLIError:
+    option = _BUILD_OPTIONS.get(getattr(exc, "field", ""), "")
+    text = cli_message(str(exc))
+    return CLIError(f"{option}: {text}" if option else text)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the card; print a table (or one JSON object)."""
+    from bayeslag.building.pipeline import BuildConfig, build_source, write_build
+    from bayeslag.building.selection import BuildError, read_source_events
+    from bayeslag.events import EventListError, SelectionError
+
+    outputs = [args.out] + ([args.events_out] if args.events_out else [])
+    check_outputs(outputs, args.overwrite, "--out/--events-out")
+    selection = selection_from_args(args)
+    if selection is None or selection.t_window is None:
+        raise CLIError("--t-window LO:HI is required: it is the card's time window [s] "
+                       "relative to --reference-time")
+    template_band = parse_range(args.template_band, "--template-band", "TeV")
+    fit_band = parse_range(args.fit_band, "--fit-band", "TeV")
+    annulus = parse_range(args.annulus, "--annulus", "deg")
+    off_pulse = parse_range(args.off_pulse, "--off-pulse", "s")
+    t0 = time.perf_counter()
+    try:
+        source = read_source_events(args.events, time_unit=args.time_unit,
+                                    energy_unit=args.energy_unit,
+                                    direction_unit=args.direction_unit, on_bad=args.on_bad)
+    except BuildError as exc:
+        raise _build_error(exc) from None
+    except EventListError as exc:
+        raise CLIError(cli_message(str(exc))) from None
+    read_s = time.perf_counter() - t0
+    background = args.background
+    if background == "auto":
+        has_dirs = source.events.ra is not None
+        background = ("reflected" if source.dl3 and selection.on_radius_deg is not None
+                      else "annulus" if has_dirs and selection.has_region and not source.dl3
+                      else "none")
+    if args.off_pulse is not None and background != "off-pulse":
+        raise CLIError(f"--off-pulse {args.off_pulse} is used with --background off-pulse "
+                       f"only (got --background {background})")
+    try:
+        config = BuildConfig(name=args.name, redshift=args.redshift, selection=selection,
+                             template_band=template_band, fit_band=fit_band,
+                             template_kind=args.template,
+                             template_options=_template_options(args.template_option),
+                             spectrum=args.spectrum, background=background,
+                             annulus_deg=annulus, off_pulse=off_pulse,
+                             keep_template_band=args.keep_template_band, seed=args.seed,
+                             title=args.title, note=args.note)
+        result = build_source(source, config, command=getattr(args, "argv", None))
+    except SelectionError as exc:
+        raise selection_cli_error(exc, args) from None
+    except BuildError as exc:
+        raise _build_error(exc) from None
+    written = write_build(result, args.out, args.events_out, overwrite=args.overwrite)
+    _check_card(written[0])
+    out = result.summary()
+    out["background_method"] = background
+    out["template_photons_in_fit"] = bool(args.keep_template_band)
+    out["written"] = [str(w) for w in written]
+    out["timings_s"] = {"read": read_s, **result.timings}
+    if source.dl3:
+        out["attribution"] = _HESS_ATTRIBUTION if "hess" in " ".join(
+            str(p) for p in source.paths).lower() or "H.E.S.S" in (
+            source.events.meta.instrument or "") else ""
+    if args.json:
+        print_json(out)
+        return 0
+    _print_human(out)
+    return 0
+
+
+def _check_card(path: Any) -> None:
+    """The written card must load back (else the build is a bug; the message says so)."""
+    from bayeslag.sources import load_file
+
+    try:
+        load_file(path)
+    except ValueError as exc:
+        raise CLIError(f"--out {path}: the written card does not load back ({exc}); this is "
+                       "a bug, please report it") from None
+
+
+def _fmt(x: Any, digits: int = 4) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _print_human(out: dict[str, Any]) -> None:
+    w = out["window"]
+    rows = [
+        ["name", out["name"]],
+        ["redshift", _fmt(out["redshift"])],
+        ["window", f"{_fmt(w['t_min'])}:{_fmt(w['t_max'])} s, {_fmt(w['e_min'])}:"
+                   f"{_fmt(w['e_max'])} TeV"],
+        ["template", f"{out['template_kind']} (card kind {out['card_template_kind']}), "
+                     f"{out['num_template_events']} events"],
+        ["template photons", "kept in the lag fit (--keep-template-band)"
+         if out["template_photons_in_fit"] else "excluded from the lag fit"],
+        ["fit events", str(out["num_fit_events"])],
+        ["spectrum", f"{out['spectral_kind']} index {_fmt(out['spectral_index'])} ± "
+                     f"{_fmt(out['spectral_index_err'], 2)}"
+                     + (f", e_cut {_fmt(out['e_cut_tev'])} TeV" if out["e_cut_tev"] else "")],
+        ["background", f"{out['background_method']}: {_fmt(out['background_counts'])} ± "
+                       f"{_fmt(out['background_counts_err'], 2)} events, fraction "
+                       f"{_fmt(out['background_fraction'])} ± "
+                       f"{_fmt(out['background_fraction_err'], 2)}"
+                       + (f", index {_fmt(out['background_index'])}"
+                          if out["background_index"] is not None else "")],
+        ["e_ref", f"{_fmt(out['e_ref_tev'])} TeV (mean template-band energy)"],
+    ]
+    print(table(rows, ["", "value"]))
+    print()
+    steps = [[s["selection"], str(s["num_before"]), str(s["num_kept"]), str(s["num_dropped"])]
+             for s in out["selection_steps"]]
+    print(table(steps, ["step", "before", "kept", "dropped"]))
+    print()
+    for path in out["written"]:
+        print(f"wrote {path}")
+    if out.get("attribution"):
+        print(out["attribution"])
