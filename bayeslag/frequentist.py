@@ -9,13 +9,22 @@ A limit whose crossing does not happen inside the scanned range is reported as `
 ("unbounded") instead of a number. λ_lim,high > 0 gives the lower limit on Λ for the subluminal
 sign (λ > 0), λ_lim,low < 0 the one for the superluminal sign, both through
 Λ = (H0 |λ|)^(-1/I) (PHYSICS.md).
+
+Profile diagnostics (:func:`lag_limits`). The profile −2 ln L is kept on the scan grid
+(:class:`Profile`, ``LagLimits.profile``) and checked: where it is +∞ or NaN (events the template
+makes impossible, e.g. events in empty bins of a tabulated template) the result carries a
+WARNING naming the λ ranges and ``infinite_on_scan``; +∞ at λ = 0 is a loud WARNING
+(``infinite_at_zero``: a "detection" of λ ≠ 0 there is the template's zeros, not the data);
++∞ everywhere is an error (:class:`ProfileError`). Every crossing of L_min + 3.84 on the scan
+is listed (``crossings``); the limits stay the innermost crossings around λ_min, and a
+profile that falls back below the threshold beyond a limit gives a WARNING naming where.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import jax
@@ -31,6 +40,7 @@ from bayeslag._internal.rootfind import (
     values_and_derivatives,
 )
 from bayeslag.cards import DispersionCard, load
+from bayeslag.irf import IRFData, IRFSource, irf_profile_function
 from bayeslag.likelihood import EventData, mu_range, profile_function
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
@@ -45,11 +55,17 @@ from bayeslag.sources import SourceCard, SourceModel, load_source
 __all__ = [
     "DELTA_95",
     "LagLimits",
+    "Profile",
+    "ProfileError",
     "combined_profile",
+    "infinite_ranges",
     "lag_limits",
+    "lambda_neg2_log_likelihood",
     "lambda_result",
     "mu_grid",
     "mu_range",
+    "profile_scan",
+    "scan_warnings",
     "source_profile",
 ]
 
@@ -72,7 +88,7 @@ def mu_grid(source: SourceCard | SourceModel, order: int, num: int = _GRID_POINT
 def source_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array,
                    delta: float = DELTA_95) -> ProfileResult:
     """Profile of one source in μ: minimum and Δ-crossings (NaN where unbounded). Vmappable."""
-    return profile_search(profile_function(data, source, order), grid, delta)
+    return profile_search(_profile_fn(data, source, order), grid, delta)
 
 
 def lambda_result(result_mu: ProfileResult, kappa: jax.Array) -> ProfileResult:
@@ -96,7 +112,7 @@ def combined_profile(datas: Sequence[EventData], sources: Sequence[SourceModel],
                      kappas: Sequence[jax.Array], order: int, grid: jax.Array,
                      delta: float = DELTA_95) -> ProfileResult:
     """Profile of L_comb(λ) = Σ_S L_S(λ κ_S) in λ (paper sec. III.B). Vmappable over data."""
-    fns = [profile_function(d, s, order) for d, s in zip(datas, sources, strict=True)]
+    fns = [_profile_fn(d, s, order) for d, s in zip(datas, sources, strict=True)]
     ks = [jnp.asarray(k, dtype=jnp.float64) for k in kappas]
 
     def f(lam):
@@ -120,10 +136,78 @@ def lambda_grid(sources: Sequence[SourceCard | SourceModel], kappas: Sequence[fl
     return sinh_grid(min(widths), num, concentration)
 
 
+def _profile_fn(data: Any, source: Any, order: int) -> Any:
+    """μ ↦ L_S(μ) of one data set.
+
+    The IRF likelihood for DL3 data with an instrument response
+    (:class:`bayeslag.irf.IRFData`), the likelihood of :mod:`bayeslag.likelihood` otherwise.
+    """
+    if isinstance(data, IRFData):
+        return irf_profile_function(data, source, order)
+    return profile_function(data, source, order)
+
+
+def _card_and_model(source: Any) -> tuple[SourceCard, Any]:
+    """The card and the likelihood's model pytree of a dataset's source.
+
+    A name, a card, or an :class:`bayeslag.irf.IRFSource` (whose model carries the exposure
+    and the energy dispersion).
+    """
+    if isinstance(source, IRFSource):
+        return source.card, source.model
+    card = load_source(source)
+    return card, card.model()
+
+
+def _source_scan(data: EventData, source: SourceModel, order: int, grid: jax.Array
+                 ) -> jax.Array:
+    """L_S on the μ grid, point by point (what :func:`profile_search` evaluates first)."""
+    return jax.lax.map(_profile_fn(data, source, order), grid)
+
+
+def _combined_function(datas, sources, kappas, order):
+    fns = [_profile_fn(d, s, order) for d, s in zip(datas, sources, strict=True)]
+    ks = [jnp.asarray(k, dtype=jnp.float64) for k in kappas]
+
+    def f(lam):
+        return sum((fn(lam * k) for fn, k in zip(fns, ks, strict=True)), jnp.asarray(0.0))
+
+    return f
+
+
+def _combined_scan(datas, sources, kappas, order, grid):
+    return jax.lax.map(_combined_function(datas, sources, kappas, order), grid)
+
+
+def _source_profile_values(data, source, order, grid, delta=DELTA_95):
+    # the very search of source_profile, with the grid values it evaluates returned as well
+    values = _source_scan(data, source, order, grid)
+    return (profile_search(_profile_fn(data, source, order), grid, delta, values=values),
+            values)
+
+
+def _combined_profile_values(datas, sources, kappas, order, grid, delta=DELTA_95):
+    values = _combined_scan(datas, sources, kappas, order, grid)
+    return (profile_search(_combined_function(datas, sources, kappas, order), grid, delta,
+                           values=values), values)
+
+
+def _source_value(data, source, order, mu):
+    return _profile_fn(data, source, order)(mu)
+
+
+def _combined_value(datas, sources, kappas, order, lam):
+    return _combined_function(datas, sources, kappas, order)(lam)
+
+
 # One compiled function per (data shapes, source structure, order): repeated calls reuse it.
 _kappa_jit = jax.jit(kappa_star, static_argnames=("card", "num_nodes"))
-_source_profile_jit = jax.jit(source_profile, static_argnums=(2,))
-_combined_profile_jit = jax.jit(combined_profile, static_argnums=(3,))
+_source_profile_jit = jax.jit(_source_profile_values, static_argnums=(2,))
+_combined_profile_jit = jax.jit(_combined_profile_values, static_argnums=(3,))
+_source_scan_jit = jax.jit(_source_scan, static_argnums=(2,))
+_combined_scan_jit = jax.jit(_combined_scan, static_argnums=(3,))
+_source_value_jit = jax.jit(_source_value, static_argnums=(2,))
+_combined_value_jit = jax.jit(_combined_value, static_argnums=(3,))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -135,11 +219,118 @@ def _finite_or_none(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+class ProfileError(ValueError):
+    """The profile has no finite minimum on the scan: no λ_min and no limits exist."""
+
+
+@dataclass(frozen=True)
+class Profile:
+    """−2 ln L on the scan grid, in increasing λ [s TeV^-I].
+
+    ``neg2logL`` may hold +inf or NaN where the events are impossible under the template.
+    """
+
+    lam: tuple[float, ...]
+    neg2logL: tuple[float, ...]
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grid and the values as float64 arrays.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            λ [s TeV^-I] (increasing) and −2 ln L.
+        """
+        return np.asarray(self.lam, dtype=np.float64), np.asarray(self.neg2logL,
+                                                                  dtype=np.float64)
+
+
+def infinite_ranges(lam: Sequence[float], values: Sequence[float]) -> list[tuple[float, float]]:
+    """The runs of consecutive grid points where −2 ln L is not finite (+inf or NaN).
+
+    Parameters
+    ----------
+    lam : sequence of float
+        The scan grid, increasing [s TeV^-I].
+    values : sequence of float
+        −2 ln L on the grid.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(first, last)`` grid point of each run, in increasing λ (a run of one point gives
+        ``(x, x)``); the non-finite region reaches up to the neighbouring finite points.
+    """
+    lam = np.asarray(lam, dtype=np.float64)
+    bad = ~np.isfinite(np.asarray(values, dtype=np.float64))
+    out: list[tuple[float, float]] = []
+    k, n = 0, bad.size
+    while k < n:
+        if bad[k]:
+            j = k
+            while j + 1 < n and bad[j + 1]:
+                j += 1
+            out.append((float(lam[k]), float(lam[j])))
+            k = j + 1
+        else:
+            k += 1
+    return out
+
+
+def _ranges_text(ranges: Sequence[tuple[float, float]], limit: int = 6) -> str:
+    parts = [f"[{a:.6g}, {b:.6g}]" if a != b else f"{a:.6g}" for a, b in ranges[:limit]]
+    if len(ranges) > limit:
+        parts.append(f"and {len(ranges) - limit} more")
+    return ", ".join(parts)
+
+
+def scan_warnings(profile: Profile, order: int) -> list[str]:
+    """The WARNING notes about a non-finite profile (used before sampling by ``fit``/``compare``).
+
+    Parameters
+    ----------
+    profile : Profile
+        −2 ln L on the scan grid (:func:`profile_scan` or ``LagLimits.profile``).
+    order : int
+        The card's order I (for the unit s/TeV^I in the text).
+
+    Returns
+    -------
+    list of str
+        Empty when −2 ln L is finite on the whole scan; else one note naming the λ ranges and
+        the fraction of scan points, and one more if λ = 0 itself is impossible.
+    """
+    lam, values = profile.arrays()
+    ranges = infinite_ranges(lam, values)
+    if not ranges:
+        return []
+    bad = int(np.sum(~np.isfinite(values)))
+    notes = [f"WARNING: −2 ln L is +inf/NaN on {bad} of {values.size} scan points "
+             f"({100.0 * bad / values.size:.3g} % of the scan): λ in {_ranges_text(ranges)} "
+             f"s/TeV^{order}; there the template gives some event zero probability (empty "
+             "bins of a tabulated template?), and anything read next to these ranges is set "
+             "by the template's zeros, not by the data"]
+    zero = np.flatnonzero(lam == 0.0)
+    if zero.size and not math.isfinite(float(values[zero[0]])):
+        notes.append("WARNING: −2 ln L(λ = 0) = +inf: the events are impossible without a lag "
+                     "under this template, so any λ that makes them possible wins by an "
+                     "infinite margin; λ ≠ 0 here is NOT a detection. Fix the template (fill or "
+                     "smooth its empty bins, or add a background) before reading λ_min or the "
+                     "limits")
+    return notes
+
+
 @dataclass(frozen=True)
 class LagLimits:
     """Frequentist result for one dispersion card and one source or a combination.
 
     λ values in s TeV^-I, Λ in GeV and in units of E_P; ``None`` where unbounded.
+    ``crossings`` lists every λ where the profile crosses L_min + 3.84 on the scan (the
+    limits are the innermost two around λ_min); ``infinite_on_scan`` the ``[first, last]``
+    grid points of each run where −2 ln L is +inf or NaN, ``infinite_fraction`` the fraction
+    of scan points there, ``infinite_at_zero`` whether λ = 0 itself is impossible. ``profile``
+    holds −2 ln L on the grid (not in :meth:`to_dict`: it may hold +inf; write it with
+    ``bayeslag limits --profile-out``).
     """
 
     model: str
@@ -158,6 +349,11 @@ class LagLimits:
     Lambda_limit_superluminal_EP: float | None
     minimum_at_scan_edge: bool
     notes: tuple[str, ...] = field(default=())
+    crossings: tuple[float, ...] = field(default=())
+    infinite_on_scan: tuple[tuple[float, float], ...] = field(default=())
+    infinite_fraction: float = 0.0
+    infinite_at_zero: bool = False
+    profile: Profile | None = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The limits as a plain dict (for JSON output).
@@ -165,19 +361,97 @@ class LagLimits:
         Returns
         -------
         dict
-            Every field by name (units as in the class docstring), the tuples ``sources``,
-            ``kappa_star`` and ``notes`` as lists.
+            Every field by name (units as in the class docstring) except ``profile``, the
+            tuples ``sources``, ``kappa_star``, ``notes``, ``crossings`` and
+            ``infinite_on_scan`` as lists.
         """
-        out = asdict(self)
+        out = asdict(replace(self, profile=None))
+        del out["profile"]
         out["sources"] = list(self.sources)
         out["kappa_star"] = list(self.kappa_star)
         out["notes"] = list(self.notes)
+        out["crossings"] = list(self.crossings)
+        out["infinite_on_scan"] = [list(r) for r in self.infinite_on_scan]
         return out
+
+
+def _bisect(f: Any, a: float, b: float, target: float, iterations: int = 200) -> float:
+    """The crossing of ``f = target`` in [a, b] by bisection; non-finite counts as above."""
+    def above(x: float) -> bool:
+        v = float(f(x))
+        return not math.isfinite(v) or v >= target
+
+    side_a = above(a)
+    for _ in range(iterations):
+        m = 0.5 * (a + b)
+        if not a < m < b or b - a <= 1e-13 * max(abs(a), abs(b)):
+            break
+        if above(m) == side_a:
+            a = m
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+def _crossings(lam: np.ndarray, values: np.ndarray, target: float, limits: Sequence[float],
+               f: Any) -> list[float]:
+    """Every crossing of ``target``: the given limits, and the other grid sign changes refined."""
+    above = ~np.isfinite(values) | (values >= target)
+    out = list(limits)
+    for k in np.flatnonzero(above[:-1] != above[1:]):
+        a, b = float(lam[k]), float(lam[k + 1])
+        if any(a <= x <= b for x in limits):
+            continue  # the limit's own bracket (found by profile_search)
+        out.append(_bisect(f, a, b, target))
+    return sorted(out)
+
+
+def _recrossing_notes(crossings: Sequence[float], low: float | None, high: float | None,
+                      lam: np.ndarray, values: np.ndarray, f_min: float) -> list[str]:
+    """WARNINGs where the profile falls back below L_min + 3.84 beyond a limit."""
+    notes = []
+    for label, limit, side in (("λ_lim,high", high, 1), ("λ_lim,low", low, -1)):
+        if limit is None:
+            continue
+        beyond = sorted((c for c in crossings if side * (c - limit) > 0), key=lambda c: side * c)
+        if not beyond:
+            continue
+        edge = float(lam[-1] if side > 0 else lam[0])
+        pairs = [beyond[i:i + 2] for i in range(0, len(beyond), 2)]
+        spans = [(p[0], p[1] if len(p) == 2 else edge) for p in pairs]
+        parts = []
+        for a, b in spans:
+            lo, hi = min(a, b), max(a, b)
+            inside = (lam >= lo) & (lam <= hi) & np.isfinite(values)
+            depth = (f" (down to L_min + {float(np.min(values[inside])) - f_min:.3g})"
+                     if np.any(inside) else "")
+            parts.append(f"[{lo:.6g}, {hi:.6g}]{depth}")
+        notes.append(f"WARNING: beyond {label} = {limit:.6g} the profile falls back below "
+                     f"L_min + {DELTA_95} for λ in {', '.join(parts)}"
+                     + (" (up to the scan edge)" if len(beyond) % 2 else "")
+                     + ": the 95 % region is not one interval; the reported limit is the "
+                     "innermost crossing around λ_min (see 'crossings' and the profile, "
+                     "--profile-out)")
+    return notes
 
 
 def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str],
                    num_events: int, kappas: Sequence[float], H0: float,
-                   inner: tuple[float, float] | None = None) -> LagLimits:
+                   inner: tuple[float, float] | None = None,
+                   profile: Profile | None = None, f: Any = None) -> LagLimits:
+    f_min = float(res.f_min)
+    diag: dict[str, Any] = {}
+    if profile is not None:
+        lam, values = profile.arrays()
+        ranges = infinite_ranges(lam, values)
+        if not math.isfinite(f_min):
+            raise ProfileError(
+                f"−2 ln L is +inf/NaN at every one of the {values.size} scanned λ in "
+                f"[{lam[0]:.6g}, {lam[-1]:.6g}] s/TeV^{card.order} for {', '.join(names)}: the "
+                "events are impossible under the template at every lag (events where the "
+                "template is zero, e.g. empty bins of a tabulated template); no λ_min or "
+                "limits exist. Fill or smooth the template's empty bins, add a background, "
+                "or check the event selection")
     lam_min = _finite_or_none(res.x_min)
     low = _finite_or_none(res.x_low)
     high = _finite_or_none(res.x_high)
@@ -212,16 +486,137 @@ def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str
                 notes.append(f"WARNING: {label} = {value:.6g} lies in the outermost cell of the "
                              f"scanned range (inner edges {lo:.6g}, {hi:.6g}): the limit may be "
                              "set by the scan, not by the data")
+    if profile is not None:
+        scan_notes = scan_warnings(profile, card.order)
+        notes.extend(scan_notes)
+        crossings = _crossings(lam, values, f_min + DELTA_95,
+                               [x for x in (low, high) if x is not None], f)
+        notes.extend(_recrossing_notes(crossings, low, high, lam, values, f_min))
+        diag = dict(crossings=tuple(crossings), infinite_on_scan=tuple(ranges),
+                    infinite_fraction=float(np.mean(~np.isfinite(values))),
+                    infinite_at_zero=any("λ = 0" in n for n in scan_notes), profile=profile)
     return LagLimits(
         model=card.name, order=card.order, sources=tuple(names), num_events=int(num_events),
         kappa_star=tuple(float(k) for k in kappas), H0=float(H0),
         lambda_min=lam_min, lambda_lim_low=low, lambda_lim_high=high,
-        neg2logL_min=float(res.f_min),
+        neg2logL_min=f_min,
         Lambda_limit_subluminal_GeV=sub, Lambda_limit_superluminal_GeV=sup,
         Lambda_limit_subluminal_EP=None if sub is None else sub / PLANCK_ENERGY_GEV,
         Lambda_limit_superluminal_EP=None if sup is None else sup / PLANCK_ENERGY_GEV,
-        minimum_at_scan_edge=edge, notes=tuple(notes),
+        minimum_at_scan_edge=edge, notes=tuple(notes), **diag,
     )
+
+
+@dataclass(frozen=True)
+class _Setup:
+    card: DispersionCard
+    names: list[str]
+    kappas: list[float]
+    models: list[SourceModel]
+    datas: list[EventData]
+    grid: jax.Array  # μ for one source, λ for a combination
+    num_events: int
+
+
+def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
+           model: DispersionCard | str, params: Mapping[str, float] | Sequence[float] | None,
+           cosmo: Cosmology, num_grid: int, span: float) -> _Setup:
+    require_x64()
+    card = load(model)
+    cards_models = [_card_and_model(s) for _, s in datasets]
+    cards = [c for c, _ in cards_models]
+    names = [c.name for c in cards]
+    if len(set(names)) != len(names):
+        raise ValueError(f"each source may appear once in a combination, got {names}")
+    theta = None if params is None else card.parameter_vector(params)
+    for c in cards:  # finite, representable and nonzero, before anything is compiled
+        check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name)
+    kappas = [float(_kappa_jit(c.redshift, card, theta, cosmo)) for c in cards]
+    datas = [d for d, _ in datasets]
+    num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
+    if len(datasets) == 1:
+        if kappas[0] == 0.0:
+            raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
+        grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
+    else:
+        grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
+    return _Setup(card, names, kappas, [m for _, m in cards_models], datas, grid, num_events)
+
+
+def _lambda_profile(st: _Setup, values: Any) -> Profile:
+    grid = np.asarray(st.grid, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    lam = grid / st.kappas[0] if len(st.datas) == 1 else grid
+    order = np.argsort(lam, kind="stable")
+    return Profile(lam=tuple(map(float, lam[order])), neg2logL=tuple(map(float, values[order])))
+
+
+def _lambda_function(st: _Setup) -> Any:
+    """λ ↦ −2 ln L (one compiled call per value; for refining extra crossings)."""
+    if len(st.datas) == 1:
+        k = st.kappas[0]
+        return lambda lam: _source_value_jit(st.datas[0], st.models[0], st.card.order,
+                                             jnp.asarray(lam * k, dtype=jnp.float64))
+    return lambda lam: _combined_value_jit(st.datas, st.models, st.kappas, st.card.order,
+                                           jnp.asarray(lam, dtype=jnp.float64))
+
+
+def profile_scan(datasets: Sequence[tuple[EventData, SourceCard | str]],
+                 model: DispersionCard | str,
+                 params: Mapping[str, float] | Sequence[float] | None = None,
+                 cosmo: Cosmology = DEFAULT_COSMOLOGY, *, num_grid: int = _GRID_POINTS,
+                 span: float = _GRID_SPAN) -> Profile:
+    """−2 ln L on the scan grid of :func:`lag_limits`, without the search (cheap).
+
+    Parameters
+    ----------
+    datasets : sequence of (EventData, SourceCard or name)
+        One entry per source; several entries give L_comb = Σ L_S.
+    model : DispersionCard or name
+    params : the card's parameter values (defaults if omitted)
+    cosmo : Cosmology
+    num_grid, span : the scan grid (as :func:`lag_limits`)
+
+    Returns
+    -------
+    Profile
+        The same grid and values as ``lag_limits(...).profile``; check it with
+        :func:`scan_warnings`.
+    """
+    st = _setup(datasets, model, params, cosmo, num_grid, span)
+    if len(st.datas) == 1:
+        values = _source_scan_jit(st.datas[0], st.models[0], st.card.order, st.grid)
+    else:
+        values = _combined_scan_jit(st.datas, st.models, st.kappas, st.card.order, st.grid)
+    return _lambda_profile(st, values)
+
+
+def lambda_neg2_log_likelihood(datasets: Sequence[tuple[Any, Any]],
+                               model: DispersionCard | str, lam: Any,
+                               params: Mapping[str, float] | Sequence[float] | None = None,
+                               cosmo: Cosmology = DEFAULT_COSMOLOGY) -> np.ndarray:
+    """L_comb(λ) = Σ_S L_S(λ κ_S) at the given λ values (the function :func:`lag_limits` scans).
+
+    Parameters
+    ----------
+    datasets : sequence of (EventData, SourceCard or name) or (IRFData, IRFSource)
+        One entry per source; DL3 data sets with an instrument response use the IRF
+        likelihood (:mod:`bayeslag.irf`).
+    model : DispersionCard or name
+    lam : array_like [s TeV^-I]
+    params : the card's parameter values (defaults if omitted)
+    cosmo : Cosmology
+
+    Returns
+    -------
+    ndarray
+        −2 ln L at each λ (+inf where the data exclude it).
+    """
+    st = _setup(datasets, model, params, cosmo, 3, _GRID_SPAN)
+    grid = jnp.atleast_1d(jnp.asarray(lam, dtype=jnp.float64))
+    values = _combined_scan_jit(st.datas, st.models, st.kappas, st.card.order, grid)
+    out = np.asarray(values, dtype=np.float64)
+    return np.where(np.isnan(out), np.inf, out)
 
 
 def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
@@ -238,32 +633,29 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     model : DispersionCard or name
     params : the card's parameter values (defaults if omitted)
     cosmo : Cosmology
+    num_grid, span : the scan grid: ``num_grid`` points on ±span × the lag scale
+
+    Returns
+    -------
+    LagLimits
+        With the profile on the grid and its diagnostics (module doc).
+
+    Raises
+    ------
+    ProfileError
+        −2 ln L is +inf/NaN on the whole scan (no λ_min exists).
     """
-    require_x64()
-    card = load(model)
-    cards = [load_source(s) for _, s in datasets]
-    names = [c.name for c in cards]
-    if len(set(names)) != len(names):
-        raise ValueError(f"each source may appear once in a combination, got {names}")
-    theta = None if params is None else card.parameter_vector(params)
-    for c in cards:  # finite, representable and nonzero, before anything is compiled
-        check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name)
-    kappas = [float(_kappa_jit(c.redshift, card, theta, cosmo)) for c in cards]
-    models = [c.model() for c in cards]
-    datas = [d for d, _ in datasets]
-    num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
-    if len(datasets) == 1:
-        if kappas[0] == 0.0:
-            raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
-        grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
-        res_mu = _source_profile_jit(datas[0], models[0], card.order, grid)
-        res = lambda_result(res_mu, kappas[0])
-        inner = (float(grid[1]) / kappas[0], float(grid[-2]) / kappas[0])
+    st = _setup(datasets, model, params, cosmo, num_grid, span)
+    order = st.card.order
+    if len(st.datas) == 1:
+        res_mu, values = _source_profile_jit(st.datas[0], st.models[0], order, st.grid)
+        res = lambda_result(res_mu, st.kappas[0])
+        inner = (float(st.grid[1]) / st.kappas[0], float(st.grid[-2]) / st.kappas[0])
     else:
-        grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
-        res = _combined_profile_jit(datas, models, kappas, card.order, grid)
-        inner = (float(grid[1]), float(grid[-2]))
-    return _limits_record(res, card, names, num_events, kappas, cosmo.H0, inner)
+        res, values = _combined_profile_jit(st.datas, st.models, st.kappas, order, st.grid)
+        inner = (float(st.grid[1]), float(st.grid[-2]))
+    return _limits_record(res, st.card, st.names, st.num_events, st.kappas, cosmo.H0, inner,
+                          profile=_lambda_profile(st, values), f=_lambda_function(st))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -35,8 +35,9 @@ TIERS: tuple[tuple[str, ...], ...] = (
     ("physics",),
     ("priors", "sources"),
     ("likelihood", "simulate"),
+    ("irf",),  # DL3 instrument response: exposure, energy dispersion, the IRF likelihood
     ("numpyro_models", "frequentist"),
-    ("inference", "study", "validation"),
+    ("inference", "study", "validation", "building"),  # building: source cards from data
     ("evidence",),
     ("compare",),
     ("report",),

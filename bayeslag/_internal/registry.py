@@ -2,6 +2,11 @@
 
 A card is found by its ``name`` (or one of its ``aliases``), case-insensitively, among the
 ``*.toml`` files of ``models/<kind>/``; anything that looks like a path is a path.
+
+:func:`card_matches` tells whether an event list's source name (a DL3 ``OBJECT``, a CSV
+``# source:`` line) names a card: through the card's name, title or aliases, compared after
+:func:`normalise_name` (case, spaces, '-' and '_' ignored), so that the H.E.S.S. ``OBJECT``
+'PKS 2155-304' matches the card ``pks2155_hess2006`` that lists it as an alias.
 """
 
 from __future__ import annotations
@@ -14,8 +19,10 @@ from bayeslag._internal.toml import CardError, read_toml
 __all__ = [
     "builtin_dirs",
     "canonical_names",
+    "card_matches",
     "looks_like_path",
     "lookup",
+    "normalise_name",
     "registry",
     "resolve",
 ]
@@ -97,3 +104,33 @@ def resolve(kind: str, name_or_path: str | Path) -> str:
     if isinstance(name_or_path, Path) or looks_like_path(text):
         return str(Path(text).resolve())
     return str(lookup(kind, text))
+
+
+_IGNORED_IN_NAMES = str.maketrans("", "", " \t-_")
+
+
+def normalise_name(name: str) -> str:
+    """A source name for comparison: case-folded, with spaces, tabs, '-' and '_' removed.
+
+    'PKS 2155-304', 'pks2155_304' and 'PKS2155-304' all give 'pks2155304'.
+    """
+    return str(name).casefold().translate(_IGNORED_IN_NAMES)
+
+
+def card_matches(card: object, name: str) -> bool:
+    """Whether the source name ``name`` of an event list names ``card``.
+
+    ``card`` is anything with ``name`` and optionally ``title`` and ``aliases`` (a source
+    card). True when ``name``, normalised (:func:`normalise_name`), equals the card's name,
+    title or one of its aliases normalised, or contains the card's normalised name (the rule
+    before aliases existed: a list of source 'grb090510_lat (simulated)' belongs to the card
+    'grb090510_lat'). An empty ``name`` matches nothing (callers skip the check for lists
+    without a source name).
+    """
+    key = normalise_name(name)
+    if not key:
+        return False
+    card_name = normalise_name(getattr(card, "name", ""))
+    candidates = [card_name, normalise_name(getattr(card, "title", "") or "")]
+    candidates += [normalise_name(a) for a in getattr(card, "aliases", ()) or ()]
+    return key in {c for c in candidates if c} or (bool(card_name) and card_name in key)

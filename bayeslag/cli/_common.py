@@ -25,18 +25,23 @@ __all__ = [
     "cli_message",
     "cosmology",
     "csv_list",
+    "event_groups",
     "event_source_pairs",
+    "expand_events",
     "finite_float",
     "float_list",
     "nonnegative_int",
     "params",
     "positive_int",
     "print_json",
+    "profile_scan_warnings",
     "read_event_file",
+    "read_event_group",
     "seed",
     "set_host_devices",
     "short",
     "table",
+    "warn_now",
 ]
 
 
@@ -239,14 +244,33 @@ def add_cosmology_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--Om0", type=finite_float, default=0.315, help="matter density (0.315); flat")
 
 
+class _OrderedAppend(argparse.Action):
+    """``append``, also recording the order of ``--events``/``--source`` (``args.event_order``)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        items = list(getattr(namespace, self.dest, None) or [])
+        items.append(values)
+        setattr(namespace, self.dest, items)
+        order = list(getattr(namespace, "event_order", None) or [])
+        order.append((self.dest, values))
+        namespace.event_order = order
+
+
 def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None:
-    """``--events/--source`` pairs (when ``pairs``) and the options of reading them."""
+    """``--events/--source`` (when ``pairs``) and the options of reading the event files.
+
+    ``--events`` may be a quoted glob pattern, and several ``--events`` may precede one
+    ``--source``: they form one source (:func:`event_source_pairs`).
+    """
     if pairs:
-        p.add_argument("--events", action="append", metavar="PATH",
-                       help="event file (FITS DL3/FT1, CSV); repeat with --source for a "
-                       "combined analysis")
-        p.add_argument("--source", action="append", metavar="NAME|CARD.toml",
-                       help="source card of the preceding --events")
+        p.add_argument("--events", action=_OrderedAppend, metavar="PATH|'GLOB'",
+                       help="event file (FITS DL3/FT1, CSV) or a quoted glob pattern; several "
+                       "--events before one --source form that source (DL3 runs are "
+                       "concatenated); repeat --events ... --source for a combined analysis")
+        p.add_argument("--source", action=_OrderedAppend, metavar="NAME|CARD.toml",
+                       help="source card of the preceding --events (the same number of "
+                       "--events and --source pair them one to one, in order)")
     p.add_argument("--realization", type=int, default=None,
                    help="realisation to analyse in a multi-realisation simulator file")
     p.add_argument("--on-outside", choices=("raise", "drop"), default="raise",
@@ -258,6 +282,12 @@ def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None
                    help="unit of the time column if the file has none")
     p.add_argument("--energy-unit", default=None,
                    help="unit of the energy column if the file has none")
+    p.add_argument("--direction-unit", default=None,
+                   help="unit of the RA/DEC columns of a CSV whose header has none (e.g. deg)")
+    # The selection options (--ra/--dec, the ON-region centre and the source position set on
+    # files that give none, see read_event_file; --on-region, --reference-time, --t-window,
+    # --e-range) are added by the commands with bayeslag.cli._selection.add_selection_options
+    # (that module imports this one), and applied through event_source_pairs(select=...).
 
 
 #: Python-argument hints in library messages and the CLI flags that do the same.
@@ -274,44 +304,239 @@ def cli_message(text: str) -> str:
     return text
 
 
-def read_event_file(path: str, args: argparse.Namespace) -> Any:
-    """Read an event file with the ``--time-unit``/``--energy-unit`` options."""
-    from bayeslag.events import read_events
+def _position(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    ra, dec = getattr(args, "ra", None), getattr(args, "dec", None)
+    if (ra is None) != (dec is None):
+        raise CLIError(f"--ra and --dec come together: got --ra {ra} and --dec {dec}")
+    return ra, dec
 
+
+def read_event_file(path: str, args: argparse.Namespace) -> Any:
+    """Read an event file with the reading options the command has.
+
+    Those are ``--time-unit``, ``--energy-unit``, ``--direction-unit``, ``--on-bad`` and
+    ``--ra``/``--dec`` (the source position for a file that gives none).
+    """
+    from bayeslag.events import read_events
+    from bayeslag.events.readwrite import set_source_position
+
+    ra, dec = _position(args)
     try:
-        return read_events(path, time_unit=getattr(args, "time_unit", None),
-                           energy_unit=getattr(args, "energy_unit", None),
-                           on_bad=getattr(args, "on_bad", "raise"))
+        lst = read_events(path, time_unit=getattr(args, "time_unit", None),
+                          energy_unit=getattr(args, "energy_unit", None),
+                          direction_unit=getattr(args, "direction_unit", None),
+                          on_bad=getattr(args, "on_bad", "raise"))
+        return lst if ra is None else set_source_position(lst, ra, dec, what="--ra/--dec")
     except ValueError as exc:
         raise CLIError(cli_message(str(exc))) from None
 
 
-def event_source_pairs(args: argparse.Namespace) -> list[tuple[Any, Any]]:
-    """The (EventData, SourceCard) pairs of ``--events PATH --source NAME ...``."""
+_GLOB_CHARS = ("*", "?", "[")
+_FITS_SUFFIXES = (".fits", ".fit", ".fts", ".fits.gz", ".fit.gz", ".fts.gz")
+
+
+def expand_events(pattern: str) -> list[str]:
+    """The files of one ``--events`` value: the path itself, or a glob pattern's matches, sorted.
+
+    A value naming an existing path is taken literally (even if it holds glob characters);
+    a pattern that matches nothing is a CLIError naming it.
+    """
+    import glob
+    from pathlib import Path
+
+    if not any(c in pattern for c in _GLOB_CHARS) or Path(pattern).exists():
+        return [pattern]
+    matches = sorted(m for m in glob.glob(pattern, recursive=True) if not Path(m).is_dir())
+    if not matches:
+        raise CLIError(f"--events {pattern!r}: no file matches this pattern")
+    return matches
+
+
+def event_groups(args: argparse.Namespace) -> list[tuple[list[str], str]]:
+    """The ``--events`` values of each ``--source``, in order: ``[(values, source), ...]``.
+
+    The same number of ``--events`` and ``--source`` pair one to one, in order (whatever
+    their interleaving: the historical form). Otherwise each ``--source`` takes every
+    ``--events`` given since the previous ``--source``: ``--events r1 --events r2 --source S
+    --events g --source T`` gives ``[(['r1', 'r2'], 'S'), (['g'], 'T')]``.
+    """
+    events = list(getattr(args, "events", None) or [])
+    sources = list(getattr(args, "source", None) or [])
+    if not events:
+        raise CLIError("give at least one --events PATH --source NAME pair")
+    if len(events) == len(sources):
+        return [([e], s) for e, s in zip(events, sources, strict=True)]
+    order = list(getattr(args, "event_order", None) or [])
+    groups: list[tuple[list[str], str]] = []
+    pending: list[str] = []
+    for kind, value in order:
+        if kind == "events":
+            pending.append(value)
+        elif not pending:
+            raise CLIError(f"--source {value}: no --events before it (give --events PATH ... "
+                           "--source NAME for each source; got "
+                           f"{len(events)} --events and {len(sources)} --source)")
+        else:
+            groups.append((pending, value))
+            pending = []
+    if pending:
+        raise CLIError(f"--events {' '.join(pending)}: no --source after it (each group of "
+                       "--events ends with the --source it belongs to; got "
+                       f"{len(events)} --events and {len(sources)} --source)")
+    return groups
+
+
+def _same_frame(lists: Sequence[Any], paths: Sequence[str]) -> None:
+    """Event lists of one source must share their time reference, source name and position."""
+    first = lists[0].meta
+    for lst, path in zip(lists[1:], paths[1:], strict=True):
+        m = lst.meta
+        if (m.mjdref is None) != (first.mjdref is None) or (
+                m.mjdref is not None and abs(m.mjdref - first.mjdref) * 86400.0 > 1e-6):
+            raise CLIError(f"{path}: mjdref {m.mjdref!r} differs from {first.mjdref!r} of "
+                           f"{paths[0]}; files of one source must share a time reference")
+        for name in ("timesys", "timeref_s", "source"):
+            if getattr(m, name) != getattr(first, name):
+                raise CLIError(f"{path}: {name} {getattr(m, name)!r} differs from "
+                               f"{getattr(first, name)!r} of {paths[0]}; files of one source "
+                               "must share it")
+        for name in ("ra_obj", "dec_obj"):
+            a, b = getattr(m, name), getattr(first, name)
+            if (a is None) != (b is None) or (a is not None and abs(a - b) > 1e-6):
+                raise CLIError(f"{path}: {name} {a!r} differs from {b!r} of {paths[0]}; "
+                               "concatenate files of one source only (or set both with "
+                               "--ra/--dec)")
+        for col in ("mask", "weight", "realization", "ra", "dec"):
+            if (getattr(lst, col) is None) != (getattr(lists[0], col) is None):
+                raise CLIError(f"{path}: {'has' if getattr(lst, col) is not None else 'lacks'}"
+                               f" a {col} column, {paths[0]} does not")
+
+
+def _concatenate(lists: Sequence[Any], paths: Sequence[str]) -> Any:
+    """One EventList of several files' lists (checked by :func:`_same_frame`)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from bayeslag.events import EventList
+
+    _same_frame(lists, paths)
+
+    def cat(col: str) -> Any:
+        values = [getattr(lst, col) for lst in lists]
+        return None if values[0] is None else np.concatenate(values)
+
+    units: list[tuple[str, str]] = []
+    for lst in lists:
+        units.extend(pair for pair in lst.meta.units_found if pair not in units)
+    notes = [f"concatenated {len(lists)} files: " + ", ".join(
+        f"{p} ({lst.num_events} events)" for p, lst in zip(paths, lists, strict=True))]
+    for p, lst in zip(paths, lists, strict=True):
+        notes.extend(f"{p}: {n}" for n in lst.meta.notes)
+    meta = replace(lists[0].meta, origin=f"{paths[0]} (+{len(paths) - 1} files)",
+                   units_found=tuple(units), notes=tuple(notes), obs_id=None)
+    return EventList(time=cat("time"), energy=cat("energy"), mask=cat("mask"),
+                     weight=cat("weight"), realization=cat("realization"), meta=meta,
+                     ra=cat("ra"), dec=cat("dec"))
+
+
+def read_event_group(paths: Sequence[str], args: argparse.Namespace) -> Any:
+    """One source's EventList from one file or several (the files of its ``--events``).
+
+    Several FITS files are DL3 runs, concatenated by :func:`bayeslag.events.read_dl3_runs`
+    (a common MJDREF, OBJECT and position; ordered by TSTART); other files are read one by
+    one and concatenated after checking that they share their time reference, source name
+    and position. ``--realization`` applies to one file only.
+    """
+    if len(paths) == 1:
+        lst = read_event_file(paths[0], args)
+        realization = getattr(args, "realization", None)
+        if lst.num_realizations > 1 or (realization is not None
+                                        and lst.realization is not None):
+            lst = _pick_realization(lst, paths[0], realization)
+        elif realization is not None:
+            raise CLIError(f"--realization {realization}: {paths[0]} has no realization "
+                           "column (it holds one data set)")
+        return lst
+    if getattr(args, "realization", None) is not None:
+        raise CLIError(f"--realization {args.realization}: applies to one event file, not to "
+                       f"the {len(paths)} files {paths[0]} ... {paths[-1]} of one source")
+    fits = [p.lower().endswith(_FITS_SUFFIXES) for p in paths]
+    if all(fits):
+        from bayeslag.events import read_dl3_runs
+        from bayeslag.events.readwrite import set_source_position
+
+        ra, dec = _position(args)
+        try:
+            lst = read_dl3_runs(paths, on_bad=getattr(args, "on_bad", "raise"))
+            return lst if ra is None else set_source_position(lst, ra, dec, what="--ra/--dec")
+        except ValueError as exc:
+            raise CLIError(cli_message(str(exc))) from None
+    if any(fits):
+        raise CLIError(f"the files of one source mix FITS ({paths[fits.index(True)]}) and "
+                       f"other formats ({paths[fits.index(False)]}); give one format per "
+                       "source")
+    lists = [read_event_file(p, args) for p in paths]
+    for p, lst in zip(paths, lists, strict=True):
+        if lst.num_realizations > 1:
+            raise CLIError(f"{p} holds {lst.num_realizations} realisations; files of one "
+                           "source are concatenated, so each must hold one data set")
+    return _concatenate(lists, paths)
+
+
+def _check_source_name(lst: Any, card: Any, label: str) -> Any:
+    """Refuse events of another source; accept a match through the card's title or aliases.
+
+    Returns the list, with ``meta.source`` set to the card's name (and a note) when the match
+    is through the title or an alias, so that the name check of ``event_data`` (the card's
+    name as a substring) accepts it too.
+    """
+    from dataclasses import replace
+
+    from bayeslag._internal.registry import card_matches
+
+    src = lst.meta.source
+    if not src:
+        return lst
+    if not card_matches(card, src):
+        known = ", ".join(repr(n) for n in dict.fromkeys([card.name, card.title,
+                                                           *card.aliases]) if n)
+        raise CLIError(f"{label}: events of source '{src}' cannot be analysed with the source "
+                       f"card '{card.name}' (its name, title and aliases: {known}; compared "
+                       "ignoring case, spaces, '-' and '_'); pass the matching --source")
+    if src != card.name and card.name not in src:
+        lst = replace(lst, meta=replace(lst.meta, source=card.name).with_notes(
+            f"source name {src!r} of the file matches the card {card.name!r} through its "
+            "title or aliases"))
+    return lst
+
+
+def event_source_pairs(args: argparse.Namespace, select: Any = None
+                       ) -> list[tuple[Any, Any]]:
+    """The (EventData, SourceCard) pairs of ``--events PATH ... --source NAME ...``.
+
+    See :func:`event_groups` for how ``--events`` values are grouped into sources and
+    :func:`read_event_group` for how several files of one source are read. ``select``, when
+    given, is applied to each source's EventList before its source name and window are checked
+    (``select(events, args) -> events``: the commands pass
+    :func:`bayeslag.cli._selection.apply_selection_args`).
+    """
     from bayeslag.likelihood import event_data
     from bayeslag.sources import load_source
 
-    events = args.events or []
-    sources = args.source or []
-    if not events:
-        raise CLIError("give at least one --events PATH --source NAME pair")
-    if len(events) != len(sources):
-        raise CLIError(f"--events and --source come in pairs: got {len(events)} --events and "
-                       f"{len(sources)} --source")
     pairs = []
-    for path, name in zip(events, sources, strict=True):
+    for patterns, name in event_groups(args):
         card = load_source(name)
-        lst = read_event_file(path, args)
-        if lst.num_realizations > 1 or (args.realization is not None
-                                        and lst.realization is not None):
-            lst = _pick_realization(lst, path, args.realization)
-        elif args.realization is not None:
-            raise CLIError(f"--realization {args.realization}: {path} has no realization "
-                           "column (it holds one data set)")
+        paths = [p for pattern in patterns for p in expand_events(pattern)]
+        label = paths[0] if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} files)"
+        lst = read_event_group(paths, args)
+        if select is not None:
+            lst = select(lst, args)
+        lst = _check_source_name(lst, card, label)
         try:
             data = event_data(lst, card, on_outside=args.on_outside)
         except ValueError as exc:
-            raise CLIError(f"{path}: {cli_message(str(exc))}") from None
+            raise CLIError(f"{label}: {cli_message(str(exc))}") from None
         pairs.append((data, card))
     return pairs
 
@@ -348,6 +573,42 @@ def _pick_realization(lst: Any, path: str, label: int | None) -> Any:
         if int(part.realization[0]) == label:
             return part
     raise CLIError(f"--realization {label}: not found in {path}")  # pragma: no cover
+
+
+def profile_scan_warnings(pairs: Sequence[tuple[Any, Any]], models: Sequence[Any],
+                          params: Any = None, cosmo: Any = None) -> list[str]:
+    """WARNING notes of the limits scan of the first usable card (before sampling).
+
+    −2 ln L is evaluated on the scan grid of ``bayeslag limits``
+    (:func:`bayeslag.frequentist.profile_scan`, cheap: no search) and checked with
+    :func:`bayeslag.frequentist.scan_warnings` (+inf/NaN on part of the scan, at λ = 0). The
+    cards are tried in order (``nolag`` skipped) until one can be scanned; each note names it.
+    An empty list when the profile is finite everywhere, or no card can be scanned (a card
+    whose κ_* is zero at a source, say: the sampler reports that itself).
+    """
+    from bayeslag.cards import load
+    from bayeslag.frequentist import profile_scan, scan_warnings
+    from bayeslag.physics import DEFAULT_COSMOLOGY
+
+    for model in models:
+        if isinstance(model, str) and model.strip().lower() == "nolag":
+            continue
+        try:
+            card = load(model)
+            prof = profile_scan(pairs, card, params=params or None,
+                                cosmo=cosmo or DEFAULT_COSMOLOGY)
+        except (ValueError, KeyError):
+            continue
+        return [f"{n} (profile scan of card {card.name} on the grid of bayeslag limits)"
+                for n in scan_warnings(prof, card.order)]
+    return []
+
+
+def warn_now(command: str, notes: Sequence[str]) -> None:
+    """Print WARNING notes to stderr at once (before a long run), one line each."""
+    for note in notes:
+        text = note[len("WARNING: "):] if note.startswith("WARNING: ") else note
+        print(f"bayeslag {command}: warning: {text}", file=sys.stderr)
 
 
 def check_outputs(paths: Sequence[Any], overwrite: bool, option: str) -> None:

@@ -12,9 +12,12 @@ from bayeslag.cli._common import (
     cosmology,
     csv_list,
     event_source_pairs,
+    profile_scan_warnings,
     seed,
     set_host_devices,
+    warn_now,
 )
+from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
 __all__ = ["register", "run"]
 
@@ -42,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-per-source", action="store_true",
                    help="skip the per-source ln B (quadrature)")
     add_event_options(p)
+    add_selection_options(p)
     p.add_argument("--progress", action="store_true", help="NUTS progress bars")
     add_cosmology_options(p)
     p.add_argument("--json", action="store_true",
@@ -59,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     methods = [m.lower() for m in csv_list(args.evidence) or []]
     check_counts(args, ("num_warmup", "num_samples", "num_chains", "num_live"),
                  "{option} must be positive, got {value}")
-    pairs = event_source_pairs(args)
+    pairs = event_source_pairs(args, select=apply_selection_args)
+    scan_notes = profile_scan_warnings(pairs, models, None, cosmology(args))
+    warn_now("compare", scan_notes)
     result, paths = run_compare(pairs, models, out_dir=args.out, methods=methods,
                                 prior_file=args.prior, lambda_prior=args.lambda_prior,
                                 seed=args.seed, num_warmup=args.num_warmup,
@@ -69,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
                                 command=getattr(args, "argv", None),
                                 overwrite=args.overwrite)
     if args.json:
-        print(json.dumps(result_json(result)))
+        doc = result_json(result)
+        if scan_notes:
+            doc["profile_warnings"] = scan_notes
+        print(json.dumps(doc))
     else:
         full = full_json(result)
         print(f"reference {result.reference}; sources {', '.join(result.sources)}")
@@ -77,5 +86,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  ln B({result.reference} vs {r['favoured_vs']}) = "
                   f"{r['log_bayes_factor_reference_vs_model']:.3f} ± {r['error']:.3f}: "
                   f"{r['reading']}")
+        for note in scan_notes:
+            print(f"  WARNING: {note[len('WARNING: '):]}")
         print(f"  wrote {paths['markdown']}, {paths['html']}, {paths['evidence']}")
     return 0

@@ -16,9 +16,12 @@ from bayeslag.cli._common import (
     cosmology,
     event_source_pairs,
     params,
+    profile_scan_warnings,
     seed,
     set_host_devices,
+    warn_now,
 )
+from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
 __all__ = ["EXIT_DIAGNOSTICS_FAILED", "register", "run"]
 
@@ -58,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-dashboard", action="store_true", help="skip the PNG/HTML dashboard")
     add_event_options(p)
+    add_selection_options(p)
     add_cosmology_options(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run_command=run)
@@ -78,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
     if args.num_chains < 2:
         raise CLIError(f"--num-chains must be >= 2, got {args.num_chains}: the convergence "
                        "diagnostics (R-hat, rank plots) compare chains")
-    pairs = event_source_pairs(args)
+    pairs = event_source_pairs(args, select=apply_selection_args)
+    scan_notes = profile_scan_warnings(pairs, [args.model], params(args.param) or None,
+                                       cosmology(args))
+    warn_now("fit", scan_notes)
     summary = run_fit(pairs, args.model, prior_file=args.prior, lambda_prior=args.lambda_prior,
                       out_dir=args.out, num_warmup=args.num_warmup,
                       num_samples=args.num_samples, num_chains=args.num_chains, seed=args.seed,
@@ -86,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
                       progress=not args.no_progress, params=params(args.param) or None,
                       cosmo=cosmology(args), chain_method=args.chain_method,
                       pointwise=args.pointwise, dashboard=not args.no_dashboard,
-                      command=getattr(args, "argv", None), overwrite=args.overwrite)
+                      command=getattr(args, "argv", None), overwrite=args.overwrite,
+                      scan_notes=scan_notes)
     if args.json:
         print(dumps(summary))
     else:
@@ -125,5 +133,7 @@ def print_fit_summary(summary: Mapping[str, Any], out: Path) -> None:
     print(f"  R-hat max {fmt(max(summary['r_hat'].values()))}, ESS bulk min "
           f"{fmt(min(summary['ess_bulk'].values()))}, divergences {summary['divergences']}, "
           f"diagnostics {'ok' if summary['diagnostics_ok'] else 'FAILED'}")
+    for note in summary.get("profile_warnings", []):
+        print(f"  WARNING: {note[len('WARNING: '):] if note.startswith('WARNING: ') else note}")
     print(f"  wrote {out / 'posterior.nc'}, {out / 'summary.json'}"
           + (f", {out / 'dashboard.html'}" if "dashboard" in summary else ""))

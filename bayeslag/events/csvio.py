@@ -136,11 +136,14 @@ def _header_field(path: Path, text: str) -> tuple[str, str | None]:
     return name, unit
 
 
-def read_csv(path: Path, *, time_unit: Any = None, energy_unit: Any = None) -> EventList:
+def read_csv(path: Path, *, time_unit: Any = None, energy_unit: Any = None,
+             direction_unit: Any = None) -> EventList:
     """An event list from a CSV/TSV file, optionally gzipped (not yet validated).
 
     A file with a ``# num_rows: N`` line is checked for truncation and lost or added rows
-    (module doc).
+    (module doc). ``time_unit``, ``energy_unit`` and ``direction_unit`` (of the ``ra``/``dec``
+    columns, e.g. ``'deg'``) give the units of columns whose header has none; one that
+    contradicts the header is an error, and each unit taken from an option is noted.
     """
     text = _read_text(path)
     if not text.strip():
@@ -241,10 +244,12 @@ def read_csv(path: Path, *, time_unit: Any = None, energy_unit: Any = None) -> E
         j, label, unit_s = roles[role]
         values = table[:, j]
         if role in ("ra", "dec"):
-            if unit_s is None:
-                raise EventListError(f"no unit for this column: write it as '{role} [deg]'",
-                                     path=path, column=label)
-            unit = parse_unit(unit_s, path=path, column=label, kind="angle")
+            unit, src = resolve_unit(unit_s, direction_unit, path=path, column=label,
+                                     kind="angle", option_name="direction_unit",
+                                     hint=f"write it as '{role} [deg]'")
+            if src != "file":
+                notes.append(f"unit of column {label!r} taken from the {src} option: "
+                             f"{unit.to_string()}")
             units_found.append((label, unit.to_string()))
             values = convert(values, unit, u.deg)
         elif unit_s is not None:

@@ -3,7 +3,8 @@
 The format is told from the extension (else from the content: FITS signature or text) and the
 work handed to the FITS or CSV module; every list read is validated. :func:`read_dl3_runs`
 concatenates several DL3 runs of one source on a common time reference, checking that they
-share it.
+share it. Both take the source position (``source_ra``/``source_dec`` [deg]) for files that lack
+it (:func:`set_source_position`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from bayeslag.events.csvio import read_csv, write_csv
 from bayeslag.events.fits import header_float, read_fits, write_fits
 from bayeslag.events.validation import OnBad, validate
 
-__all__ = ["read_dl3_runs", "read_events", "write_events"]
+__all__ = ["read_dl3_runs", "read_events", "set_source_position", "write_events"]
 
 _FITS_EXTENSIONS = (".fits", ".fit", ".fts", ".fits.gz", ".fit.gz", ".fts.gz")
 _CSV_EXTENSIONS = (".csv", ".csv.gz", ".tsv", ".tsv.gz", ".txt", ".txt.gz")
@@ -90,7 +91,9 @@ def _check_file(p: Path) -> None:
 def read_events(path: str | os.PathLike[str], *, format: str | None = None,
                 time_unit: str | u.UnitBase | None = None,
                 energy_unit: str | u.UnitBase | None = None, hdu: str | int = "EVENTS",
-                on_bad: OnBad = "raise") -> EventList:
+                on_bad: OnBad = "raise", source_ra: float | None = None,
+                source_dec: float | None = None,
+                direction_unit: str | u.UnitBase | None = None) -> EventList:
     """Read an event list from a FITS (DL3, FT1, bayeslag) or CSV/TSV file.
 
     Parameters
@@ -102,11 +105,19 @@ def read_events(path: str | os.PathLike[str], *, format: str | None = None,
     time_unit, energy_unit : str or astropy unit, optional
         Units of the time and energy columns when the file gives none; one that contradicts
         the file is an error. Times are converted to s, energies to TeV.
+    direction_unit : str or astropy unit, optional
+        Unit of the ``ra``/``dec`` columns of a CSV whose header gives none (e.g. ``'deg'``);
+        ignored for FITS (its RA/DEC carry TUNIT).
     hdu : str or int
         FITS table holding the events (``EVENTS``); ignored for CSV.
     on_bad : {'raise', 'drop'}
         What :func:`validate` does with NaN/inf/non-positive values (an empty file is always
         an error).
+    source_ra, source_dec : float, optional
+        Source position [deg] (ICRS) for a file that gives none (a CSV without
+        ``# ra_obj:``/``# dec_obj:`` lines): sets ``meta.ra_obj``/``meta.dec_obj``, with a note;
+        one that differs from the file's replaces it, with a note naming both
+        (:func:`set_source_position`). Both or neither.
 
     Returns
     -------
@@ -130,13 +141,64 @@ def read_events(path: str | os.PathLike[str], *, format: str | None = None,
     if _detect_format(p, format) == "fits":
         events, _ = read_fits(p, hdu=hdu, time_unit=time_unit, energy_unit=energy_unit)
     else:
-        events = read_csv(p, time_unit=time_unit, energy_unit=energy_unit)
-    return validate(events, on_bad=on_bad)
+        events = read_csv(p, time_unit=time_unit, energy_unit=energy_unit,
+                          direction_unit=direction_unit)
+    events = validate(events, on_bad=on_bad)
+    if source_ra is not None or source_dec is not None:
+        events = set_source_position(events, source_ra, source_dec)
+    return events
+
+
+def set_source_position(events: EventList, ra: float | None, dec: float | None, *,
+                        what: str = "source_ra/source_dec") -> EventList:
+    """A copy of ``events`` whose source position (``meta.ra_obj``/``dec_obj``) is (ra, dec).
+
+    Parameters
+    ----------
+    events : EventList
+    ra, dec : float [deg]
+        Right ascension in [0, 360) and declination in [-90, 90]; both must be given.
+    what : str
+        How the position was given, for the note and the errors (``--ra/--dec`` in the CLI).
+
+    Returns
+    -------
+    EventList
+        ``meta.notes`` records that the position was set, or that the file's position was
+        replaced (naming both); an unchanged position (within 1e-9 deg) adds no note.
+
+    Raises
+    ------
+    EventListError
+        Only one of ``ra``/``dec`` given, or a value that is not finite or out of range.
+    """
+    import math
+
+    origin = events.meta.origin if events.meta.origin not in ("", "simulated") else None
+    if ra is None or dec is None:
+        raise EventListError(f"{what}: give both the right ascension and the declination of "
+                             f"the source (got ra={ra!r}, dec={dec!r})", path=origin)
+    ra, dec = float(ra), float(dec)
+    if not (math.isfinite(ra) and 0.0 <= ra < 360.0):
+        raise EventListError(f"{what}: right ascension {ra!r} deg outside [0, 360)",
+                             path=origin)
+    if not (math.isfinite(dec) and -90.0 <= dec <= 90.0):
+        raise EventListError(f"{what}: declination {dec!r} deg outside [-90, 90]", path=origin)
+    m = events.meta
+    if m.ra_obj is None or m.dec_obj is None:
+        note = f"source position RA {ra!r}, Dec {dec!r} deg set from {what} (the file has none)"
+    elif abs(m.ra_obj - ra) <= 1e-9 and abs(m.dec_obj - dec) <= 1e-9:
+        return events
+    else:
+        note = (f"source position RA {ra!r}, Dec {dec!r} deg from {what} replaces the file's "
+                f"RA {m.ra_obj!r}, Dec {m.dec_obj!r} deg")
+    return replace(events, meta=replace(m, ra_obj=ra, dec_obj=dec).with_notes(note))
 
 
 def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
                   time_origin: Literal["mjdref", "first"] = "mjdref",
-                  on_bad: OnBad = "raise") -> EventList:
+                  on_bad: OnBad = "raise", source_ra: float | None = None,
+                  source_dec: float | None = None) -> EventList:
     """Concatenate several DL3 runs of one source into one EventList on a common time reference.
 
     The runs must share MJDREF (within 1 µs), TIMESYS, TIMEZERO, OBJECT and RA_OBJ/DEC_OBJ
@@ -154,6 +216,8 @@ def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
         times within a factor 2 of it) and recorded as ``meta.timeref_s``.
     on_bad : {'raise', 'drop'}
         Passed to :func:`validate` for each run.
+    source_ra, source_dec : float, optional
+        Source position [deg] set on the concatenated list, as in :func:`read_events`.
 
     Returns
     -------
@@ -234,10 +298,13 @@ def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
     meta = replace(first, instrument=", ".join(instruments), timeref_s=timeref, origin=origin,
                    units_found=tuple(units), notes=tuple(notes),
                    obs_id=first.obs_id if len(runs) == 1 else None)
-    return EventList(time=time, energy=np.concatenate([ev.energy for ev in lists]),
-                     mask=concat("mask"), weight=concat("weight"),
-                     realization=concat("realization"), meta=meta, ra=concat("ra"),
-                     dec=concat("dec"))
+    out = EventList(time=time, energy=np.concatenate([ev.energy for ev in lists]),
+                    mask=concat("mask"), weight=concat("weight"),
+                    realization=concat("realization"), meta=meta, ra=concat("ra"),
+                    dec=concat("dec"))
+    if source_ra is not None or source_dec is not None:
+        out = set_source_position(out, source_ra, source_dec)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------

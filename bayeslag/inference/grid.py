@@ -14,7 +14,7 @@ from bayeslag._internal.config import require_x64
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import LagModel, ModelData
 
-__all__ = ["GridPosterior", "grid_posterior"]
+__all__ = ["GridPosterior", "grid_posterior", "grid_posterior_function"]
 
 
 @dataclass(frozen=True)
@@ -120,29 +120,73 @@ def grid_posterior(model: LagModel, data: ModelData | Sequence[EventData], *,
         logs = np.concatenate([a + log_w_prior, b + log_w_prior])
         lam = np.concatenate([lam_abs, -lam_abs])
     else:
-        if prior.kind == "normal":
-            loc, scale = float(prior.params["loc"]), float(prior.params["scale"])
-            lo, hi = loc - 12 * scale, loc + 12 * scale
-        else:
-            lo, hi = prior.support()
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                q = prior.scipy().ppf([1e-12, 1 - 1e-12])
-                lo, hi = max(lo, float(q[0])), min(hi, float(q[1]))
-        g = np.linspace(lo, hi, coarse)
-        lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(g)))
-                               + prior.log_pdf_lambda(g, model.order, model.cosmo.H0))
-        keep = _kept(lp, tail)
-        g_lo, g_hi = g[max(keep[0] - 1, 0)], g[min(keep[-1] + 1, g.size - 1)]
-        lam = np.linspace(g_lo, g_hi, num)
-        lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(lam)))
-                               + prior.log_pdf_lambda(lam, model.order, model.cosmo.H0))
-        dl = np.full(num, (g_hi - g_lo) / (num - 1))
-        dl[0] *= 0.5
-        dl[-1] *= 0.5
-        logs = lp + np.log(dl)
+        lam, logs = _linear_grid(ll_fn, prior, model.order, model.cosmo.H0, num, coarse, tail)
+    return _normalised(lam, logs)
+
+
+def _normalised(lam: np.ndarray, logs: np.ndarray) -> GridPosterior:
     order_idx = np.argsort(lam, kind="stable")
     lam, logs = lam[order_idx], logs[order_idx]
     top = float(np.max(logs))
+    if not math.isfinite(top):
+        raise ValueError("the likelihood is zero (−2 ln L = +inf) wherever the λ prior is "
+                         "positive: the prior and the data exclude each other")
     w = np.exp(logs - top)
     total = float(np.sum(w))
     return GridPosterior(lam=lam, weight=w / total, log_evidence=top + math.log(total))
+
+
+def _linear_grid(ll_fn: Any, prior: Any, order: int, H0: float, num: int, coarse: int,
+                 tail: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and log(likelihood × prior × trapezoid weight) of a prior with a λ density."""
+    if prior.kind == "normal":
+        loc, scale = float(prior.params["loc"]), float(prior.params["scale"])
+        lo, hi = loc - 12 * scale, loc + 12 * scale
+    else:
+        lo, hi = prior.support()
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            q = prior.scipy().ppf([1e-12, 1 - 1e-12])
+            lo, hi = max(lo, float(q[0])), min(hi, float(q[1]))
+    g = np.linspace(lo, hi, coarse)
+    lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(g)))
+                           + prior.log_pdf_lambda(g, order, H0))
+    keep = _kept(lp, tail)
+    g_lo, g_hi = g[max(keep[0] - 1, 0)], g[min(keep[-1] + 1, g.size - 1)]
+    lam = np.linspace(g_lo, g_hi, num)
+    lp = _nan_to_minus_inf(np.asarray(ll_fn(jnp.asarray(lam)))
+                           + prior.log_pdf_lambda(lam, order, H0))
+    dl = np.full(num, (g_hi - g_lo) / (num - 1))
+    dl[0] *= 0.5
+    dl[-1] *= 0.5
+    return lam, lp + np.log(dl)
+
+
+def grid_posterior_function(log_likelihood: Any, prior: Any, order: int, H0: float, *,
+                            num: int = 4001, coarse: int = 801, tail: float = 1e-13
+                            ) -> GridPosterior:
+    """Exact posterior of λ on a dense grid for any log-likelihood function of λ.
+
+    The two passes of :func:`grid_posterior` (a coarse grid over the prior, then ``num`` nodes
+    where the posterior exceeds ``tail`` × its maximum), for a likelihood that is not a
+    :class:`~bayeslag.numpyro_models.LagModel`, e.g. the IRF likelihood of DL3 data
+    (:func:`bayeslag.frequentist.lambda_neg2_log_likelihood` gives −2 ln L).
+
+    Parameters
+    ----------
+    log_likelihood : callable
+        λ array [s TeV^-I] ↦ ln L array (−inf where the data exclude λ).
+    prior : Prior
+        A λ prior with a density in λ (uniform, normal, ...; not ``loguniform_scale``).
+    order : int
+    H0 : float [km/s/Mpc]
+    num, coarse, tail : as :func:`grid_posterior`
+
+    Returns
+    -------
+    GridPosterior
+    """
+    if prior.kind == "loguniform_scale":
+        raise ValueError("grid_posterior_function needs a prior with a density in λ; "
+                         "loguniform_scale is a prior on Λ (use grid_posterior)")
+    lam, logs = _linear_grid(log_likelihood, prior, order, H0, num, coarse, tail)
+    return _normalised(lam, logs)

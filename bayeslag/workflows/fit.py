@@ -72,7 +72,8 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             params: Mapping[str, float] | None = None,
             cosmo: Cosmology = DEFAULT_COSMOLOGY, chain_method: str | None = None,
             pointwise: str = "auto", dashboard: bool = True,
-            command: Sequence[str] | None = None, overwrite: bool = False) -> dict[str, Any]:
+            command: Sequence[str] | None = None, overwrite: bool = False,
+            scan_notes: Sequence[str] = ()) -> dict[str, Any]:
     """Fit one card to one or several sources with NUTS and write the results.
 
     Writes into ``out_dir``: ``posterior.nc`` (the DataTree, :func:`sample`),
@@ -101,6 +102,10 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
         Replace ``out_dir`` when it holds another run's results (as a whole, once this run is
         complete); without it such a folder is refused before sampling starts. A rerun of the
         same configuration on the same data replaces its own results.
+    scan_notes : sequence of str
+        WARNING notes of the profile scan made before sampling
+        (:func:`bayeslag.frequentist.scan_warnings`); recorded as the summary's
+        ``profile_warnings`` when there are any (the key is absent otherwise).
 
     Returns
     -------
@@ -138,10 +143,12 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
                       num_samples=num_samples, num_chains=num_chains,
                       chain_method=chain_method, progress=progress, pointwise=pointwise,
                       attrs={"provenance": record})
-        summary = summarize(tree, extra={"seed": seed,
-                                         "accepted_failed_diagnostics":
-                                             bool(accept_failed_diagnostics),
-                                         "posterior_file": "posterior.nc"})
+        extra: dict[str, Any] = {"seed": seed,
+                                 "accepted_failed_diagnostics": bool(accept_failed_diagnostics),
+                                 "posterior_file": "posterior.nc"}
+        if scan_notes:
+            extra["profile_warnings"] = list(scan_notes)
+        summary = summarize(tree, extra=extra)
         write_posterior(tree, out / "posterior.nc")
         write_provenance(out / "provenance.json", record=record)
         if dashboard:

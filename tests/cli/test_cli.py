@@ -211,7 +211,7 @@ def test_limits_combined_and_errors(tmp_path, capsys):
     assert "cannot be analysed with the source card" in capsys.readouterr().err
     # unpaired arguments
     assert main(["limits", "--events", str(a), "--model", "JP"]) == 2
-    assert "pairs" in capsys.readouterr().err
+    assert "no --source after it" in capsys.readouterr().err
 
 
 def test_reproduce_quick_settings_agree():

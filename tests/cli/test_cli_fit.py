@@ -66,7 +66,7 @@ def test_cmd_fit_bad_input(tmp_path, capsys):
     assert main([*_fit_args(tmp_path, path), "--num-samples", "0"]) == 2
     assert "--num-samples must be >= 1" in capsys.readouterr().err
     assert main([*_fit_args(tmp_path, path), "--source", MKN]) == 2
-    assert "come in pairs" in capsys.readouterr().err
+    assert "--source mkn501_magic2005: no --events before it" in capsys.readouterr().err
 
 
 def test_fit_is_a_cli_command(tmp_path, capsys):
