@@ -60,6 +60,7 @@ __all__ = [
     "full_json",
     "reading_changes",
     "result_json",
+    "single_source_notes",
 ]
 
 METHODS = ("quadrature", "bridge", "nested")
@@ -400,9 +401,42 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
                          "reading": jeffreys_reading(-lnb, (names[0], name))
                          if name != names[0] else ""})
     result.sensitivity = rows
+    notes.extend(single_source_notes(names, cards, sources, lam_prior, cosmo))
     result.config["notes"] = notes
     result.config["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
     return result
+
+
+def single_source_notes(names: Sequence[str], cards: Mapping[str, DispersionCard | None],
+                        sources: Sequence[SourceCard], prior: Prior,
+                        cosmo: Cosmology = DEFAULT_COSMOLOGY) -> list[str]:
+    """What a Bayes factor between cards on one source can and cannot say.
+
+    With one source the likelihood depends on λ only through μ = λ κ_*(z): under one λ prior
+    wide enough to hold the likelihood, Z_card ≈ (1 / |κ_card|) ∫ L(μ) dμ × the prior density,
+    so ln B(card vs reference) → ln(|κ_ref| / |κ_card|) whatever the data. Returns one note
+    with these values (empty for several sources, or a prior that is not a λ density).
+    """
+    from bayeslag.physics import kappa_star
+
+    if len(sources) != 1 or prior.kind not in ("uniform", "normal"):
+        return []
+    z = float(sources[0].redshift)
+    kap = {}
+    for n in names:
+        c = cards.get(n)
+        if c is None:
+            return []
+        kap[n] = abs(float(kappa_star(z, c, None, cosmo)))
+    ref = names[0]
+    if kap[ref] == 0.0 or any(k == 0.0 for k in kap.values()):
+        return []
+    parts = ", ".join(f"{n} {math.log(kap[ref] / kap[n]):+.3f}" for n in names[1:])
+    return [f"one source (z = {z:g}): the cards differ only through κ_*(z), so under one wide "
+            f"λ prior ln B(card vs {ref}) tends to ln(|κ_{ref}|/|κ_card|) whatever the data "
+            f"({parts}), as far as the likelihood falls to zero inside the prior; a Bayes "
+            "factor from one source measures how the prior maps onto μ = λκ, not which card "
+            "the data favour; compare cards on sources at several redshifts"]
 
 
 def _num_free(model: Any) -> int:
@@ -449,7 +483,11 @@ def result_json(result: Comparison) -> dict[str, Any]:
                          "log_evidence_error": float(res.log_evidence_error),
                          "log_bayes_factor_vs_reference":
                              float(res.log_evidence) - float(ref_res.log_evidence)})
-    return {"reference": ref, "results": rows}
+    out: dict[str, Any] = {"reference": ref, "results": rows}
+    notes = [n for n in result.config.get("notes", []) if n.startswith("one source")]
+    if notes:
+        out["notes"] = notes
+    return out
 
 
 def full_json(result: Comparison) -> dict[str, Any]:

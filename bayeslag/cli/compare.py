@@ -88,5 +88,8 @@ def run(args: argparse.Namespace) -> int:
                   f"{r['reading']}")
         for note in scan_notes:
             print(f"  WARNING: {note[len('WARNING: '):]}")
+        for note in result.config.get("notes", []):
+            if note.startswith("one source"):
+                print(f"  note: {note}")
         print(f"  wrote {paths['markdown']}, {paths['html']}, {paths['evidence']}")
     return 0

@@ -20,6 +20,7 @@ from bayeslag.cli import (
     kappa,
     limits,
     models,
+    real,
     reproduce,
     simulate,
     source,
@@ -58,7 +59,7 @@ class Parser(argparse.ArgumentParser):
 
 #: The command modules in the order ``bayeslag --help`` lists them.
 COMMANDS = (models, kappa, sources, simulate, events, source, limits, coverage, fit, compare,
-            reproduce)
+            reproduce, real)
 
 
 def build_parser() -> argparse.ArgumentParser:

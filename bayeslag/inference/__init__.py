@@ -75,7 +75,7 @@ from bayeslag.inference.diagnostics import (
     sampled_variables,
     summarize,  # noqa: F401  (the old name of fit_summary)
 )
-from bayeslag.inference.grid import GridPosterior, grid_posterior, grid_posterior_function
+from bayeslag.inference.grid import GridPosterior, grid_posterior, grid_posterior_values
 from bayeslag.inference.nuts import (
     default_chain_method,
     default_target_accept,
@@ -93,7 +93,7 @@ __all__ = [
     "diagnose",
     "fit_summary",
     "grid_posterior",
-    "grid_posterior_function",
+    "grid_posterior_values",
     "lambda_summary",
     "sample",
     "sample_batch",

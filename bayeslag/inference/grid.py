@@ -14,7 +14,7 @@ from bayeslag._internal.config import require_x64
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import LagModel, ModelData
 
-__all__ = ["GridPosterior", "grid_posterior", "grid_posterior_function"]
+__all__ = ["GridPosterior", "grid_posterior", "grid_posterior_values"]
 
 
 @dataclass(frozen=True)
@@ -161,32 +161,51 @@ def _linear_grid(ll_fn: Any, prior: Any, order: int, H0: float, num: int, coarse
     return lam, lp + np.log(dl)
 
 
-def grid_posterior_function(log_likelihood: Any, prior: Any, order: int, H0: float, *,
-                            num: int = 4001, coarse: int = 801, tail: float = 1e-13
-                            ) -> GridPosterior:
-    """Exact posterior of λ on a dense grid for any log-likelihood function of λ.
+def grid_posterior_values(lam: Any, neg2_log_likelihood: Any, prior: Any, order: int,
+                          H0: float) -> GridPosterior:
+    """The posterior of λ from −2 ln L already evaluated on a grid (any likelihood).
 
-    The two passes of :func:`grid_posterior` (a coarse grid over the prior, then ``num`` nodes
-    where the posterior exceeds ``tail`` × its maximum), for a likelihood that is not a
-    :class:`~bayeslag.numpyro_models.LagModel`, e.g. the IRF likelihood of DL3 data
-    (:func:`bayeslag.frequentist.lambda_neg2_log_likelihood` gives −2 ln L).
+    Trapezoid weights on the (possibly non-uniform) nodes inside the prior's support, times
+    the prior density: one scan of an expensive likelihood (the IRF likelihood of DL3 data,
+    :func:`bayeslag.frequentist.lambda_neg2_log_likelihood`) serves several priors. The grid
+    must resolve the posterior (nodes much closer than its width where the mass is) and reach
+    the edges of a bounded prior; nothing is interpolated.
 
     Parameters
     ----------
-    log_likelihood : callable
-        λ array [s TeV^-I] ↦ ln L array (−inf where the data exclude λ).
+    lam : array (G,) [s TeV^-I]
+        Nodes (any order; sorted here).
+    neg2_log_likelihood : array (G,)
+        −2 ln L at the nodes (+inf or NaN where the data exclude λ).
     prior : Prior
-        A λ prior with a density in λ (uniform, normal, ...; not ``loguniform_scale``).
+        A λ prior with a density in λ (not ``loguniform_scale``).
     order : int
     H0 : float [km/s/Mpc]
-    num, coarse, tail : as :func:`grid_posterior`
 
     Returns
     -------
     GridPosterior
+        Its ``log_evidence`` is log ∫ L p(λ) dλ by the trapezoid rule.
     """
     if prior.kind == "loguniform_scale":
-        raise ValueError("grid_posterior_function needs a prior with a density in λ; "
+        raise ValueError("grid_posterior_values needs a prior with a density in λ; "
                          "loguniform_scale is a prior on Λ (use grid_posterior)")
-    lam, logs = _linear_grid(log_likelihood, prior, order, H0, num, coarse, tail)
-    return _normalised(lam, logs)
+    lam = np.asarray(lam, dtype=np.float64)
+    val = np.asarray(neg2_log_likelihood, dtype=np.float64)
+    if lam.shape != val.shape or lam.ndim != 1:
+        raise ValueError(f"lam and neg2_log_likelihood must be 1-D of one length, got "
+                         f"{lam.shape} and {val.shape}")
+    idx = np.argsort(lam, kind="stable")
+    lam, val = lam[idx], val[idx]
+    lo, hi = prior.support()
+    inside = (lam >= lo) & (lam <= hi)
+    lam, val = lam[inside], val[inside]
+    if lam.size < 3:
+        raise ValueError(f"fewer than 3 grid nodes inside the prior's support [{lo}, {hi}]")
+    dl = np.empty_like(lam)
+    dl[1:-1] = 0.5 * (lam[2:] - lam[:-2])
+    dl[0] = 0.5 * (lam[1] - lam[0])
+    dl[-1] = 0.5 * (lam[-1] - lam[-2])
+    logs = (_nan_to_minus_inf(-0.5 * val) + prior.log_pdf_lambda(lam, order, H0)
+            + np.log(dl))
+    return _normalised(lam, _nan_to_minus_inf(logs))

@@ -42,9 +42,10 @@ from bayeslag._internal.outputs import output_folder
 from bayeslag.building import BuildConfig, build_source, build_template, write_build
 from bayeslag.building.selection import read_source_events
 from bayeslag.cards import PAPER_MODELS, load
+from bayeslag.compare import common_lambda_prior, single_source_notes
 from bayeslag.events import Selection
 from bayeslag.frequentist import lag_limits, lambda_neg2_log_likelihood
-from bayeslag.inference import grid_posterior_function
+from bayeslag.inference import grid_posterior_values
 from bayeslag.likelihood import event_data
 from bayeslag.numpyro_models.fields import default_lambda_prior
 from bayeslag.physics import DEFAULT_COSMOLOGY, PLANCK_ENERGY_GEV, Cosmology, scale_from_lambda
@@ -68,7 +69,7 @@ HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public tes
 PARTS = ("grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155", "combined", "selection")
 #: Card the others are compared with (ln B = ln Z_card − ln Z_ref).
 REFERENCE_MODEL = "JP"
-_GRID = {"coarse": 121, "num": 241}  # posterior grid: a coarse pass, then the mass region
+_GRID = {"sinh": 321, "near": 201}  # posterior scan: wide sinh grid + uniform near the minimum
 
 
 @dataclass(frozen=True)
@@ -221,44 +222,73 @@ def limits_rows(datasets: Sequence[tuple[Any, Any]], models: Sequence[str],
 
 def common_prior(datasets: Sequence[tuple[Any, Any]], models: Sequence[str],
                  cosmo: Cosmology) -> Prior:
-    """Uniform λ prior on ±W, W the widest of the cards' default ranges (one for all cards).
+    """The λ prior of ``bayeslag compare``: uniform on ± the widest default range of the cards.
 
-    A common prior makes ln B between cards a statement about the cards; each card's default
-    width (:func:`bayeslag.numpyro_models.fields.default_lambda_prior`) scales as 1/|κ| and
-    would make ln B ≈ 0 by construction.
+    One prior for all cards (:func:`bayeslag.compare.common_lambda_prior`): λ means the same
+    for every card, and each card's own default width scales as 1/|κ|.
     """
-    cards = [s.card if hasattr(s, "exposure") else s for _, s in datasets]
-    widths = [float(default_lambda_prior(load(m), cards, cosmo).params["high"]) for m in models]
-    w = max(widths)
-    return Prior("uniform", {"low": -w, "high": w}, origin="bayeslag real (common to the cards)",
-                 key="lambda")
+    return common_lambda_prior([load(m) for m in models], _cards(datasets), cosmo)
+
+
+def _cards(datasets: Sequence[tuple[Any, Any]]) -> list[Any]:
+    return [s.card if hasattr(s, "exposure") else s for _, s in datasets]
+
+
+def _scan_grid(width: float, centre: float, half: float) -> np.ndarray:
+    """λ nodes: a sinh grid over ±width (dense near 0) and a uniform one around the minimum."""
+    u = np.linspace(-1.0, 1.0, _GRID["sinh"])
+    c = 8.0
+    wide = width * np.sinh(c * u) / math.sinh(c)
+    near = centre + half * np.linspace(-8.0, 8.0, _GRID["near"])
+    return np.unique(np.concatenate([wide, near[np.abs(near) <= width]]))
 
 
 def posterior_rows(datasets: Sequence[tuple[Any, Any]], models: Sequence[str],
-                   cosmo: Cosmology, prior: Prior) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Grid posterior of λ per card: quantiles, Λ limits, ln Z, ln B against the reference."""
+                   cosmo: Cosmology, prior: Prior,
+                   limits: Sequence[Mapping[str, Any]] | None = None
+                   ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The posterior of λ per card, and ln Z, ln B under one common prior.
+
+    One scan of −2 ln L per card (:func:`_scan_grid`, centred on the frequentist minimum of
+    ``limits`` when given) serves two priors (:func:`bayeslag.inference.grid_posterior_values`):
+    the card's own default prior (what ``bayeslag fit`` uses; its quantiles and Λ limits are
+    reported) and the common ``prior`` (what ``bayeslag compare`` uses; ln Z and ln B).
+    """
     rows, posts = [], {}
+    by_model = {r["model"]: r for r in (limits or ())}
+    cards = _cards(datasets)
     for m in models:
         card = load(m)
         t0 = time.perf_counter()
-
-        def ll(lam, m=m):
-            return -0.5 * lambda_neg2_log_likelihood(datasets, m, lam, cosmo=cosmo)
-
-        post = grid_posterior_function(ll, prior, card.order, cosmo.H0, **_GRID)
+        own = default_lambda_prior(card, cards, cosmo)
+        w_own, w_common = float(own.params["high"]), float(prior.params["high"])
+        lim = by_model.get(m, {})
+        centre = lim.get("lambda_min") or 0.0
+        lo, hi = lim.get("lambda_lim_low"), lim.get("lambda_lim_high")
+        half = (0.5 * (hi - lo) if lo is not None and hi is not None
+                else 0.05 * min(w_own, w_common))
+        lam = np.unique(np.concatenate([_scan_grid(max(w_own, w_common), centre, half),
+                                        [-w_own, w_own, -w_common, w_common]]))
+        neg2 = lambda_neg2_log_likelihood(datasets, m, lam, cosmo=cosmo)
+        post = grid_posterior_values(lam, neg2, own, card.order, cosmo.H0)
+        common = grid_posterior_values(lam, neg2, prior, card.order, cosmo.H0)
         posts[m] = post
         q05, q50, q95 = (float(x) for x in post.quantile([0.05, 0.5, 0.95]))
         sub = float(scale_from_lambda(q95, card.order, cosmo.H0)) if q95 > 0 else None
         sup = float(scale_from_lambda(q05, card.order, cosmo.H0)) if q05 < 0 else None
-        rows.append({"model": m, "order": card.order, "lambda_q05": q05, "lambda_median": q50,
-                     "lambda_q95": q95, "Lambda_bayes_subluminal_GeV": sub,
+        rows.append({"model": m, "order": card.order, "prior_half_width": w_own,
+                     "lambda_q05": q05, "lambda_median": q50, "lambda_q95": q95,
+                     "Lambda_bayes_subluminal_GeV": sub,
                      "Lambda_bayes_subluminal_EP": None if sub is None else sub
                      / PLANCK_ENERGY_GEV,
                      "Lambda_bayes_superluminal_GeV": sup,
                      "Lambda_bayes_superluminal_EP": None if sup is None else sup
                      / PLANCK_ENERGY_GEV,
-                     "log_evidence": post.log_evidence,
-                     "prior_mass_at_edges": float(post.weight[0] + post.weight[-1]),
+                     "mass_beyond_3_intervals": float(np.sum(post.weight[
+                         np.abs(post.lam - centre) > 6 * half])),
+                     "common_prior_half_width": w_common,
+                     "log_evidence": common.log_evidence,
+                     "num_nodes": int(lam.size),
                      "seconds": round(time.perf_counter() - t0, 2)})
     ref = next((r for r in rows if r["model"] == REFERENCE_MODEL), rows[0])
     for r in rows:
@@ -299,13 +329,15 @@ _LIMIT_COLUMNS = ("model", "order", "num_events", "lambda_min", "lambda_lim_low"
                   "Lambda_limit_superluminal_EP", "Lambda_limit_subluminal_GeV",
                   "Lambda_limit_superluminal_GeV", "excludes_zero", "minimum_at_scan_edge",
                   "infinite_fraction")
-_POST_COLUMNS = ("model", "order", "lambda_q05", "lambda_median", "lambda_q95",
-                 "Lambda_bayes_subluminal_EP", "Lambda_bayes_superluminal_EP", "log_evidence",
-                 "ln_B_vs_JP", "ln_kappa_ratio", "prior_mass_at_edges")
+_POST_COLUMNS = ("model", "order", "prior_half_width", "lambda_q05", "lambda_median",
+                 "lambda_q95", "Lambda_bayes_subluminal_EP", "Lambda_bayes_superluminal_EP",
+                 "mass_beyond_3_intervals", "common_prior_half_width", "log_evidence",
+                 "ln_B_vs_JP", "ln_kappa_ratio")
 
 
 def _write_results(folder: Path, limits: list[dict[str, Any]], post: list[dict[str, Any]],
-                   posts: Mapping[str, Any], prior: Prior, title: str) -> None:
+                   posts: Mapping[str, Any], prior: Prior, title: str,
+                   notes: Sequence[str] = ()) -> None:
     from bayeslag.report.real import plot_lambda_posteriors
 
     write_json(folder / "limits.json", {"limits": limits})
@@ -313,7 +345,8 @@ def _write_results(folder: Path, limits: list[dict[str, Any]], post: list[dict[s
     write_json(folder / "posterior.json",
                {"prior": {"kind": prior.kind, "params": dict(prior.params),
                           "origin": prior.origin},
-                "reference_model": REFERENCE_MODEL, "posteriors": post})
+                "reference_model": REFERENCE_MODEL, "posteriors": post,
+                "notes": list(notes)})
     atomic_write_text(folder / "posterior.csv", _csv_text(post, _POST_COLUMNS))
     orders = {r["model"]: r["order"] for r in post}
     marks = {r["model"]: (r["lambda_q05"], r["lambda_q95"]) for r in post}
@@ -328,12 +361,16 @@ def _analyse(folder: Path, datasets: Sequence[tuple[Any, Any]], models: Sequence
     text = ", ".join(f"{r['model']} {_fmt(r['Lambda_limit_subluminal_EP'])}" for r in limits)
     log(f"  limits, Λ subluminal [E_P]: {text}")
     prior = common_prior(datasets, models, cosmo)
-    post, posts = posterior_rows(datasets, models, cosmo, prior)
+    post, posts = posterior_rows(datasets, models, cosmo, prior, limits)
     _kappa_ratio_rows(limits, post)
+    notes = single_source_notes(list(models), {m: load(m) for m in models}, _cards(datasets),
+                                prior, cosmo)
+    for note in notes:
+        log(f"  note: {note}")
     text = ", ".join(f"{r['model']} {r['ln_B_vs_JP']:+.3f}" for r in post)
     log(f"  ln B against {REFERENCE_MODEL}: {text}")
-    _write_results(folder, limits, post, posts, prior, title)
-    return {"limits": limits, "posterior": post,
+    _write_results(folder, limits, post, posts, prior, title, notes)
+    return {"limits": limits, "posterior": post, "notes": notes,
             "prior": {"kind": prior.kind, "params": dict(prior.params)}}
 
 
@@ -545,7 +582,10 @@ def selection_study(data_dir: Path, cosmo: Cosmology, models: Sequence[str] = ("
         for m in models:
             lim = lag_limits([(data, card)], m, cosmo=cosmo)
             prior = common_prior([(data, card)], [m], cosmo)
-            post, _ = posterior_rows([(data, card)], [m], cosmo, prior)
+            post, _ = posterior_rows([(data, card)], [m], cosmo, prior,
+                                     [{"model": m, "lambda_min": lim.lambda_min,
+                                       "lambda_lim_low": lim.lambda_lim_low,
+                                       "lambda_lim_high": lim.lambda_lim_high}])
             rows.append({
                 "variant": label, "model": m, "t_window": list(a.t_window),
                 "template_band_tev": list(a.template_band), "fit_band_tev": list(a.fit_band),
