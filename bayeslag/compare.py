@@ -422,16 +422,14 @@ def single_source_notes(names: Sequence[str], cards: Mapping[str, DispersionCard
     if len(sources) != 1 or prior.kind not in ("uniform", "normal"):
         return []
     z = float(sources[0].redshift)
-    kap = {}
-    for n in names:
-        c = cards.get(n)
-        if c is None:
-            return []
-        kap[n] = abs(float(kappa_star(z, c, None, cosmo)))
-    ref = names[0]
-    if kap[ref] == 0.0 or any(k == 0.0 for k in kap.values()):
+    real = [n for n in names if cards.get(n) is not None]  # "nolag" has no κ
+    if len(real) < 2:
         return []
-    parts = ", ".join(f"{n} {math.log(kap[ref] / kap[n]):+.3f}" for n in names[1:])
+    kap = {n: abs(float(kappa_star(z, cards[n], None, cosmo))) for n in real}
+    ref = real[0]
+    if any(k == 0.0 for k in kap.values()):
+        return []
+    parts = ", ".join(f"{n} {math.log(kap[ref] / kap[n]):+.3f}" for n in real[1:])
     return [f"one source (z = {z:g}): the cards differ only through κ_*(z), so under one wide "
             f"λ prior ln B(card vs {ref}) tends to ln(|κ_{ref}|/|κ_card|) whatever the data "
             f"({parts}), as far as the likelihood falls to zero inside the prior; a Bayes "
