@@ -26,7 +26,8 @@ OPTIONS = {"realizations": "--realizations", "chunk_size": "--chunk-size", "seed
            "statistics": "--statistics", "injected_statistics": "--injected-statistics",
            "injected_model": "--injected-model", "injected_lambda": "--injected-lambda",
            "reference_model": "--reference-model", "models": "--models",
-           "sources": "--sources", "H0": "--H0", "Om0": "--Om0"}
+           "sources": "--sources", "combinations": "--combinations", "H0": "--H0",
+           "Om0": "--Om0"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="card the others are compared with in Fig. 4 (JP)")
     p.add_argument("--models", default=None, help="comma list of cards (the paper's six)")
     p.add_argument("--sources", default=None, help="comma list of source cards (all four)")
+    p.add_argument("--combinations", default=None, metavar="NAME=A+B,...",
+                   help="combined analyses, e.g. AGN=mkn501_magic2005+pks2155_hess2006,all=..."
+                   " (default: the paper's AGN and GRB where present, and all)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")
     p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (dask)")
@@ -66,6 +70,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run_command=run)
 
 
+def _combinations(text: str | None) -> list[tuple[str, list[str]]] | None:
+    """``NAME=A+B,NAME=C+D`` as [(NAME, [A, B]), ...]; None when not given."""
+    if text is None:
+        return None
+    out = []
+    for item in csv_list(text) or []:
+        name, sep, members = item.partition("=")
+        parts = [m.strip() for m in members.split("+") if m.strip()]
+        if not sep or not name.strip() or len(parts) < 2:
+            raise CLIError(f"--combinations: expected NAME=SOURCE+SOURCE[+...], got {item!r}")
+        out.append((name.strip(), parts))
+    if not out:
+        raise CLIError("--combinations: give at least one NAME=SOURCE+SOURCE")
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the study and print how many of the paper's statements agree."""
     from bayeslag.study import StudyConfigError
@@ -80,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--realizations and --chunk-size must be positive")
     if args.address and args.executor != "dask":
         raise CLIError("--address needs --executor dask")
+    combinations = _combinations(args.combinations)
     try:
         res = reproduce(args.out, realizations=realizations, statistics=csv_list(args.statistics),
                         injected_model=args.injected_model, injected_lambda=args.injected_lambda,
@@ -89,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
                         seed=args.seed, chunk_size=min(chunk, realizations),
                         executor=args.executor, address=args.address, n_workers=args.workers,
                         progress=not args.no_progress, cosmo=cosmology(args),
-                        command=getattr(args, "argv", None), overwrite=args.overwrite)
+                        command=getattr(args, "argv", None), overwrite=args.overwrite,
+                        combinations=combinations)
     except StudyConfigError as exc:  # raised before anything is written: name the flags
         raise CLIError(exc.render(OPTIONS)) from None
     if args.json:

@@ -60,7 +60,9 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
               injected_model: str = "JP", reference_model: str | None = None,
               injected_lambda: float | None = None,
               injected_statistics: Sequence[str] = ("boosted",),
-              command: Sequence[str] | None = None, overwrite: bool = False) -> dict[str, Any]:
+              command: Sequence[str] | None = None, overwrite: bool = False,
+              combinations: Sequence[tuple[str, Sequence[str]]] | None = None
+              ) -> dict[str, Any]:
     """Run the study and write the figures, tables and report into ``out_dir``.
 
     ``out_dir`` is claimed for the run (:func:`bayeslag._internal.outputs.output_folder`): a
@@ -68,6 +70,9 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
     replaced as a whole at the end); the run works in ``.NAME.partial`` beside it until it is
     complete, and rerunning the same command after a kill resumes there (or in ``out_dir``
     itself when it holds this configuration's finished results).
+
+    ``combinations``: (name, sources) pairs of the combined analyses; default the paper's
+    (AGN, GRB where their sources are present) and "all".
 
     Returns a dict with ``checks``, ``files`` and ``timings``.
     """
@@ -80,7 +85,9 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
                          injected_model=injected_model, injected_lambda=injected_lambda,
                          injected_statistics=tuple(injected_statistics),
                          reference_model=reference_model or ("JP" if "JP" in models or not models
-                                                             else models[0]))
+                                                             else models[0]),
+                         combinations=None if combinations is None else tuple(
+                             (str(n), tuple(c)) for n, c in combinations))
     # provenance of the code that runs (taken before the run: the revision at the start)
     record = provenance(list(command) if command is not None else None,
                         {**config.to_dict(), "hash": config.hash, "executor": executor})
