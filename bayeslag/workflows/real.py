@@ -67,6 +67,10 @@ HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public tes
                     "(HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 #: The parts of the workflow, in the order they run.
 PARTS = ("grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155", "combined", "selection")
+#: The result folder of each part (inside the output folder).
+FOLDERS = {"grb090510-lat": "grb090510-lat", "grb080916c-lat": "grb080916c-lat",
+           "hess-dr1-pks2155": "hess-dr1-pks2155", "combined": "combined",
+           "selection": "grb090510-selection"}
 #: Card the others are compared with (ln B = ln Z_card − ln Z_ref).
 REFERENCE_MODEL = "JP"
 _GRID = {"sinh": 321, "near": 201}  # posterior scan: wide sinh grid + uniform near the minimum
@@ -622,7 +626,8 @@ def real_data(data_dir: str | Path, out_dir: str | Path, *,
     data_dir : path
         The folder holding ``fermi-lat-grbs/`` and ``hess-dl3-dr1-pks2155/``.
     out_dir : path
-        Result folder (claimed as a whole: :func:`bayeslag._internal.outputs.output_folder`).
+        Parent folder; each part claims its own folder in it (:data:`FOLDERS`,
+        :func:`bayeslag._internal.outputs.output_folder`), replaced as a whole when complete.
     parts : names of :data:`PARTS`
         ``combined`` needs the three source parts (they are computed, not read back).
     models : the cards (the paper's six)
@@ -644,40 +649,56 @@ def real_data(data_dir: str | Path, out_dir: str | Path, *,
     config = {"data_dir": str(data_dir), "parts": list(parts), "models": list(models),
               "H0": cosmo.H0, "Om0": cosmo.Om0}
     results: dict[str, Any] = {}
-    with output_folder(out_dir, kind="real", config=config, overwrite=overwrite) as out:
-        out = Path(out)
-        need = set(parts)
-        if "combined" in need:
-            need |= {"grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155"}
-        sets: dict[str, list[tuple[Any, Any]]] = {}
+    out = Path(out_dir)
+
+    def claim(part: str) -> Any:
+        # one result folder per part, so that parts run apart do not replace each other
+        return output_folder(out / FOLDERS[part], kind=f"real-{part}",
+                             config={**config, "part": part}, overwrite=overwrite)
+
+    need = set(parts)
+    if "combined" in need:
+        need |= {"grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155"}
+    sets: dict[str, list[tuple[Any, Any]]] = {}
+    with tempfile.TemporaryDirectory() as scratch:
         for a in (GRB090510, GRB080916C):
-            if a.key in need:
-                folder = out / a.key if a.key in parts else Path(tempfile.mkdtemp())
-                res, ds = _lat_part(a, data_dir, folder, models, cosmo, command, log)
-                sets[a.key] = [ds]
-                if a.key in parts:
-                    results[a.key] = res
-        if HESS_PKS2155.key in need:
-            folder = out / HESS_PKS2155.key
-            res, ds = _hess_part(HESS_PKS2155, data_dir, folder, models, cosmo, command, log)
-            sets[HESS_PKS2155.key] = ds
-            results[HESS_PKS2155.key] = res
-        if "combined" in parts:
-            log("combined: the three sources (z = 0.116, 0.903, 4.35)")
-            ds = [d for k in ("hess-dr1-pks2155", "grb090510-lat", "grb080916c-lat")
-                  for d in sets[k]]
-            results["combined"] = _analyse(out / "combined", ds, models, cosmo,
+            if a.key not in need:
+                continue
+            if a.key in parts:
+                with claim(a.key) as folder:
+                    res, ds = _lat_part(a, data_dir, Path(folder), models, cosmo, command, log)
+                results[a.key] = res
+            else:
+                _, ds = _lat_part(a, data_dir, Path(scratch) / a.key, models, cosmo, command,
+                                  log)
+            sets[a.key] = [ds]
+        a3 = HESS_PKS2155
+        if a3.key in need:
+            if a3.key in parts:
+                with claim(a3.key) as folder:
+                    res, ds3 = _hess_part(a3, data_dir, Path(folder), models, cosmo, command,
+                                          log)
+                results[a3.key] = res
+            else:
+                _, ds3 = _hess_part(a3, data_dir, Path(scratch) / a3.key, models, cosmo,
+                                    command, log)
+            sets[a3.key] = ds3
+    if "combined" in parts:
+        log("combined: the three sources (z = 0.116, 0.903, 4.35)")
+        ds = [d for k in ("hess-dr1-pks2155", "grb090510-lat", "grb080916c-lat")
+              for d in sets[k]]
+        with claim("combined") as folder:
+            folder = Path(folder)
+            results["combined"] = _analyse(folder, ds, models, cosmo,
                                            "PKS 2155-304 (15 runs) + GRB 090510 + GRB 080916C",
                                            log)
-            write_json(out / "combined" / "provenance.json",
-                       provenance(command, {**config, "sources": [
-                           s.card.name if hasattr(s, "exposure") else s.name
-                           for _, s in ds]}))
-        if "selection" in parts:
-            log("selection: GRB 090510, one selection choice at a time (JP)")
+            write_json(folder / "provenance.json",
+                       provenance(command, {**config, "sources": [c.name for c in _cards(ds)]}))
+    if "selection" in parts:
+        log("selection: GRB 090510, one selection choice at a time (JP)")
+        with claim("selection") as folder:
+            folder = Path(folder)
             rows = selection_study(data_dir, cosmo, log=log)
-            folder = out / "grb090510-selection"
-            folder.mkdir(parents=True, exist_ok=True)
             write_json(folder / "selection.json", {"rows": rows})
             atomic_write_text(folder / "selection.csv", _csv_text(
                 [r for r in rows if "error" not in r]))
@@ -685,6 +706,5 @@ def real_data(data_dir: str | Path, out_dir: str | Path, *,
                        provenance(command, {**config, "variants": [
                            [label, _jsonable(dataclasses.asdict(a))]
                            for label, a in selection_variants()]}))
-            results["selection"] = rows
-        write_json(out / "provenance.json", provenance(command, config))
+        results["selection"] = rows
     return results
