@@ -13,7 +13,8 @@ fit; signal index ``--index`` (default 3.4, true energy). Template: ``--kind`` o
 
 Run: .venv/bin/python benchmarks/real_dr1_irf.py [--fit 0.5 10] [--template 0.2 0.5]
      [--kind kde|blocks|pulses] [--safe-threshold] [--index 3.4] [--json PATH]
-(``--safe-threshold``: each run's fit band starts at max(fit low, the run's LO_THRES).)
+(``--safe-threshold``: each run's fit and template bands start at max(band low, the run's
+LO_THRES, the AEFF header's safe threshold); a run without template photons is skipped.)
 """
 
 from __future__ import annotations
@@ -65,7 +66,10 @@ def analyse(paths, *, fit=(0.5, 10.0), template=(0.2, 0.5), kind="kde", index=3.
     by_path = {str(Path(r.path)): r for r in runs}
     order = [str(Path(r.path)) for r in runs]
     thr = dict(zip(paths, lo_thresholds(paths), strict=True))
-    e_mins = [max(fit[0], thr[p] or 0.0) if safe_threshold else fit[0] for p in order]
+    e_mins = [min(max(fit[0], thr[p] or 0.0), 0.5 * (fit[0] + fit[1])) if safe_threshold
+              else fit[0] for p in order]
+    t_mins = [max(template[0], thr[p] or 0.0) if safe_threshold else template[0]
+              for p in order]
     fracs, idx = [], []
     for p, e_lo in zip(order, e_mins, strict=True):
         b = reflected_background([p], Selection(on_radius_deg=ON_RADIUS), (e_lo, fit[1]))
@@ -81,6 +85,7 @@ def analyse(paths, *, fit=(0.5, 10.0), template=(0.2, 0.5), kind="kde", index=3.
                                template_band=template, template_builder=builder,
                                spectrum_index=index, redshift=0.116, background_fraction=fracs,
                                background_index=b_index, fit_e_min=e_mins,
+                               template_e_min=t_mins,
                                event_nodes=event_nodes, name="pks2155_dr1", on_sparse="skip")
     used = {s.obs_id for s in sets}
     skipped = [r.obs_id for r in runs if r.obs_id not in used]
@@ -97,6 +102,7 @@ def analyse(paths, *, fit=(0.5, 10.0), template=(0.2, 0.5), kind="kde", index=3.
                   flush=True)
         rows.append({"obs_id": s.obs_id, "num_events": int(np.sum(np.asarray(s.data.mask))),
                      "num_template": s.num_template, "e_fit": list(s.e_fit),
+                     "e_template": list(s.e_template),
                      "background_fraction": f, "irf": _interval(a), "naive": _interval(b)})
     t0 = time.perf_counter()
     comb_irf = irf_lag_limits([(s.data, s.source) for s in sets], model)
@@ -105,7 +111,8 @@ def analyse(paths, *, fit=(0.5, 10.0), template=(0.2, 0.5), kind="kde", index=3.
     t2 = time.perf_counter()
     return {"fit_band": list(fit), "template_band": list(template), "kind": kind,
             "index": index, "background_index": b_index, "safe_threshold": safe_threshold,
-            "model": model, "runs": rows, "skipped_runs": skipped, "combined_irf": _interval(comb_irf),
+            "model": model, "runs": rows, "skipped_runs": skipped,
+            "combined_irf": _interval(comb_irf),
             "combined_naive": _interval(comb_naive),
             "seconds_incl_compile": {"irf": t1 - t0, "naive": t2 - t1}}
 

@@ -7,7 +7,10 @@
   exactly normalised likelihood in (t, E');
 * :mod:`bayeslag.irf.simulate` — DL3-like simulated data (10 % migration, moving threshold,
   GTIs with a gap, background);
-* :mod:`bayeslag.irf.limits` — :func:`irf_lag_limits`, the 3.84 limits with IRFs.
+* :mod:`bayeslag.irf.limits` — :func:`irf_lag_limits`, the 3.84 limits with IRFs (one data
+  set or several, summing −2 ln L);
+* :mod:`bayeslag.irf.runs` — :func:`irf_sources_per_run`: one data set per DL3 run, each with
+  its own window and exposure-corrected template (the real-data path).
 """
 
 from bayeslag.irf.dl3 import HESS_SITE, IRFFileError, RunIRF, read_run_irf, read_run_irfs
@@ -31,9 +34,12 @@ from bayeslag.irf.likelihood import (
     irf_neg2_log_likelihood_mu,
     irf_profile_function,
     irf_signal_normalisation,
+    irf_signal_normalisation_segments,
     irf_source,
     irf_source_from_exposure,
+    segment_edge_weights,
 )
+from bayeslag.irf.runs import RunDataSet, irf_sources_per_run, run_exposure
 
 __all__ = [
     "HESS_SITE",
@@ -43,6 +49,7 @@ __all__ = [
     "IRFFileError",
     "IRFSource",
     "IRFSourceModel",
+    "RunDataSet",
     "RunIRF",
     "band_exposure",
     "clip_exposure",
@@ -53,11 +60,15 @@ __all__ = [
     "irf_neg2_log_likelihood_mu",
     "irf_profile_function",
     "irf_signal_normalisation",
+    "irf_signal_normalisation_segments",
     "irf_source",
     "irf_source_from_exposure",
+    "irf_sources_per_run",
     "log_gauss_legendre",
     "read_run_irf",
     "read_run_irfs",
+    "run_exposure",
+    "segment_edge_weights",
     "segment_edges",
     "source_zenith_deg",
 ]

@@ -34,7 +34,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from bayeslag.irf.dl3 import RunIRF, read_run_irfs
-from bayeslag.irf.exposure import ExposureModel, band_exposure, exposure_from_runs, log_gauss_legendre
+from bayeslag.irf.exposure import (
+    ExposureModel,
+    band_exposure,
+    exposure_from_runs,
+    log_gauss_legendre,
+)
 from bayeslag.irf.likelihood import IRFData, IRFSource, irf_event_data, irf_source_from_exposure
 from bayeslag.sources import PowerLaw, SourceCard
 
@@ -64,6 +69,8 @@ class RunDataSet(NamedTuple):
     naive_data : bayeslag.likelihood.EventData or None
     e_fit : (float, float) [TeV]
         The run's reconstructed fit band.
+    e_template : (float, float) [TeV]
+        The run's reconstructed template band.
     """
 
     obs_id: int
@@ -75,6 +82,7 @@ class RunDataSet(NamedTuple):
     naive_card: SourceCard | None
     naive_data: Any
     e_fit: tuple[float, float]
+    e_template: tuple[float, float]
 
 
 def run_exposure(exposure: ExposureModel, run: int, reference: float) -> ExposureModel:
@@ -118,6 +126,7 @@ def irf_sources_per_run(runs: Sequence[Any], time: Any, energy: Any, *,
                         redshift: float, background_fraction: float | Sequence[float] = 0.0,
                         background_index: float = 2.7,
                         fit_e_min: float | Sequence[float] | None = None,
+                        template_e_min: float | Sequence[float] | None = None,
                         e_true_range: tuple[float, float] | None = None,
                         segment_s: float = 60.0, num_nodes: int = 288,
                         nodes_per_panel: int = 8, event_nodes: int | None = 6,
@@ -156,6 +165,10 @@ def irf_sources_per_run(runs: Sequence[Any], time: Any, energy: Any, *,
     fit_e_min : float or sequence, optional
         Lower edge of each run's fit band (e.g. max(fit_band[0], the run's safe threshold));
         default ``fit_band[0]``.
+    template_e_min : float or sequence, optional
+        Lower edge of each run's template band (e.g. max(template_band[0], the run's safe
+        threshold)); default ``template_band[0]``. A run whose edge is ≥ ``template_band[1]``
+        has no template band (see ``on_sparse``).
     e_true_range : (float, float) [TeV], optional
         True-energy range of the fit's quadrature; default (E'_min / 2, 2 E'_max) of the
         widest fit band.
@@ -204,6 +217,12 @@ def irf_sources_per_run(runs: Sequence[Any], time: Any, energy: Any, *,
         if not f_lo <= v < f_hi:
             raise RunSetError(f"fit_e_min of run {r.obs_id} = {v!r} TeV must lie in "
                               f"[{f_lo!r}, {f_hi!r}) TeV")
+    t_mins = [b_lo if v is None else float(v) for v in _per_run(template_e_min, len(runs),
+                                                                "template_e_min")]
+    for r, v in zip(runs, t_mins, strict=True):
+        if not v >= b_lo:
+            raise RunSetError(f"template_e_min of run {r.obs_id} = {v!r} TeV is below "
+                              f"template_band[0] = {b_lo!r} TeV")
     fracs = [float(f) for f in _per_run(background_fraction, len(runs), "background_fraction")]
     for r, f in zip(runs, fracs, strict=True):
         if not 0.0 <= f < 1.0:
@@ -231,14 +250,14 @@ def irf_sources_per_run(runs: Sequence[Any], time: Any, energy: Any, *,
         t = t_all[in_run] - ref
         e = e_all[in_run]
         in_win = (t >= t_min) & (t <= t_max)
-        tb = in_win & (e >= b_lo) & (e < b_hi)
+        tb = in_win & (e >= t_mins[i]) & (e < b_hi)
         if int(tb.sum()) < min_template:
             if on_sparse == "skip":
                 continue
             raise RunSetError(f"run {r.obs_id}: {int(tb.sum())} template-band photons in "
-                              f"[{b_lo:g}, {b_hi:g}) TeV, fewer than min_template = "
+                              f"[{t_mins[i]:g}, {b_hi:g}) TeV, fewer than min_template = "
                               f"{min_template}")
-        edges, values = band_exposure(run_exposure(ex_tb, i, ref), b_lo, b_hi, tb_spec)
+        edges, values = band_exposure(run_exposure(ex_tb, i, ref), t_mins[i], b_hi, tb_spec)
         template, info = _unpack_template(template_builder(t[tb], t_min, t_max,
                                                            (edges, values)))
         e_lo = e_mins[i]
@@ -262,5 +281,6 @@ def irf_sources_per_run(runs: Sequence[Any], time: Any, energy: Any, *,
                                 on_outside="drop")
         out.append(RunDataSet(obs_id=int(r.obs_id), reference=ref, source=src, data=data,
                               num_template=int(tb.sum()), template_info=info,
-                              naive_card=n_card, naive_data=n_data, e_fit=(e_lo, f_hi)))
+                              naive_card=n_card, naive_data=n_data, e_fit=(e_lo, f_hi),
+                              e_template=(t_mins[i], b_hi)))
     return tuple(out)
