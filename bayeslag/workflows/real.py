@@ -136,12 +136,15 @@ GRB080916C = LATAnalysis(
     file="fermi-lat-grbs/GRB080916C_LAT_photons.csv", redshift=4.35, ra=119.847,
     dec=-56.638, reference=243216766.614, t_window=(0.0, 100.0),
     template_band=(1e-4, 1e-3), fit_band=(1e-3, 0.1), template="kde")
-#: PKS 2155-304, the 15 DR1 runs of 2006-07-29/30: 0.11° ON region, template 0.2–0.5 TeV.
+#: PKS 2155-304, the 15 DR1 runs of 2006-07-29/30: 0.11° ON region; per run, the template
+#: band 0.3–0.8 TeV and the fit band 0.8–10 TeV, each starting at the run's safe threshold
+#: (LO_THRES of its effective area) where that is higher; smoothed Bayesian-blocks templates.
 HESS_PKS2155 = DL3Analysis(
     key="hess-dr1-pks2155", name="pks2155_dr1",
     title="PKS 2155-304, H.E.S.S. DL3 DR1 runs 33787-33801 (cards from the data)",
     folder="hess-dl3-dr1-pks2155/data", redshift=0.116, ra=329.71666666667,
-    dec=-30.225555555556, on_radius=0.11, template_band=(0.2, 0.5), fit_band=(0.5, 10.0))
+    dec=-30.225555555556, on_radius=0.11, template_band=(0.3, 0.8), fit_band=(0.8, 10.0),
+    template="blocks")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -429,6 +432,18 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def safe_thresholds(paths: Sequence[Path]) -> list[float]:
+    """Each run's safe energy threshold [TeV]: ``LO_THRES`` of its AEFF header (0 if absent)."""
+    from astropy.io import fits
+
+    out = []
+    for p in paths:
+        header = fits.getheader(p, "AEFF")
+        value = header.get("LO_THRES")
+        out.append(float(value) if value is not None else 0.0)
+    return out
+
+
 def hess_datasets(a: DL3Analysis, data_dir: Path, folder: Path | None,
                   log: Callable[[str], None]) -> tuple[list[tuple[Any, Any]], list[Any],
                                                         dict[str, Any]]:
@@ -464,15 +479,21 @@ def hess_datasets(a: DL3Analysis, data_dir: Path, folder: Path | None,
         return build_template(times, a.template, t_min, t_max, exposure=exposure,
                               **dict(a.template_options))
 
+    thresholds = safe_thresholds(paths)
+    t_mins = [max(a.template_band[0], th) for th in thresholds]
+    f_mins = [max(a.fit_band[0], th) for th in thresholds]
     sets = irf_sources_per_run(paths, t, e, fit_band=a.fit_band, template_band=a.template_band,
                                template_builder=builder, spectrum_index=float(spec.index),
                                redshift=a.redshift, background_fraction=fraction,
                                background_index=bkg_index, segment_s=a.segment_s,
+                               fit_e_min=f_mins, template_e_min=t_mins,
                                name=a.name, naive=True, on_sparse="skip")
     info = {"num_on_events": int(t.size), "num_fit_events": int(np.sum(fit)),
             "spectral_index": float(spec.index), "spectral_index_err": _none(spec.index_err),
             "background_fraction": fraction, "background_index": bkg_index,
-            "runs": [int(s.obs_id) for s in sets]}
+            "runs": [int(s.obs_id) for s in sets],
+            "safe_thresholds_tev": dict(zip([p.name for p in paths], thresholds, strict=True)),
+            "template_band_tev": list(a.template_band), "fit_band_tev": list(a.fit_band)}
     log(f"{a.key}: {len(sets)} runs, {int(np.sum(fit))} fit-band ON events, index "
         f"{float(spec.index):.3f}, background fraction {fraction:.4f}")
     return [(s.data, s.source) for s in sets], list(sets), info
@@ -660,29 +681,27 @@ def real_data(data_dir: str | Path, out_dir: str | Path, *,
     if "combined" in need:
         need |= {"grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155"}
     sets: dict[str, list[tuple[Any, Any]]] = {}
-    with tempfile.TemporaryDirectory() as scratch:
-        for a in (GRB090510, GRB080916C):
-            if a.key not in need:
-                continue
-            if a.key in parts:
-                with claim(a.key) as folder:
-                    res, ds = _lat_part(a, data_dir, Path(folder), models, cosmo, command, log)
-                results[a.key] = res
-            else:
-                _, ds = _lat_part(a, data_dir, Path(scratch) / a.key, models, cosmo, command,
-                                  log)
-            sets[a.key] = [ds]
-        a3 = HESS_PKS2155
-        if a3.key in need:
-            if a3.key in parts:
-                with claim(a3.key) as folder:
-                    res, ds3 = _hess_part(a3, data_dir, Path(folder), models, cosmo, command,
-                                          log)
-                results[a3.key] = res
-            else:
-                _, ds3 = _hess_part(a3, data_dir, Path(scratch) / a3.key, models, cosmo,
-                                    command, log)
-            sets[a3.key] = ds3
+    for a in (GRB090510, GRB080916C):
+        if a.key not in need:
+            continue
+        if a.key in parts:
+            with claim(a.key) as folder:
+                res, ds = _lat_part(a, data_dir, Path(folder), models, cosmo, command, log)
+            results[a.key] = res
+        else:  # only its data set, for the combination
+            _, card, data = build_lat(a, data_dir)
+            ds = (data, card)
+        sets[a.key] = [ds]
+    a3 = HESS_PKS2155
+    if a3.key in need:
+        if a3.key in parts:
+            with claim(a3.key) as folder:
+                res, ds3 = _hess_part(a3, data_dir, Path(folder), models, cosmo, command,
+                                      log)
+            results[a3.key] = res
+        else:
+            ds3, _, _ = hess_datasets(a3, data_dir, None, log)
+        sets[a3.key] = ds3
     if "combined" in parts:
         log("combined: the three sources (z = 0.116, 0.903, 4.35)")
         ds = [d for k in ("hess-dr1-pks2155", "grb090510-lat", "grb080916c-lat")
