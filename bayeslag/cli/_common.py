@@ -294,7 +294,8 @@ def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None
 _FLAG_HINTS = (("pass on_bad='drop' to drop them", "pass --on-bad drop to drop them"),
                ("on_outside='drop'", "--on-outside drop"),
                ("pass overwrite=True to replace it", "pass --overwrite to replace it"),
-               ("rename it, or pass format= to read_events", "rename it (.fits or .csv)"))
+               ("rename it, or pass format= to read_events", "rename it (.fits or .csv)"),
+               ("(keep_template_band)", "(--keep-template-band)"))
 
 
 def cli_message(text: str) -> str:

@@ -42,7 +42,9 @@ def test_estimators_agree_and_json_shape(grb_result, tmp_path):
         assert eq < 1e-6  # quadrature converged
     obj = result_json(r)
     assert obj["reference"] == "JP"
-    assert list(obj) == ["reference", "results"]
+    # one source: the note says that ln B between cards is the κ ratio (issue 13)
+    assert list(obj) == ["reference", "results", "notes"]
+    assert obj["notes"][0].startswith("one source (z = 0.903)")
     for row in obj["results"]:
         assert set(row) == {"model", "method", "log_evidence", "log_evidence_error",
                             "log_bayes_factor_vs_reference"}

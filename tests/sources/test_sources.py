@@ -57,8 +57,9 @@ def quad(f, a, b, points=()):
 # the built-in cards
 
 
-def test_available_sources_lists_the_four_cards():
-    assert available_sources() == CARDS
+def test_available_sources_lists_the_builtin_cards():
+    # the paper's four cards and the GRB 090510 card built from the LAT photons (issue 13)
+    assert available_sources() == sorted([*CARDS, "grb090510_lat_data"])
 
 
 def test_cards_match_the_issue_table():
@@ -128,7 +129,8 @@ def test_load_by_name_path_and_case():
 
 def test_unknown_name_lists_available():
     with pytest.raises(KeyError, match="unknown source 'crab'; available: grb090510_lat, "
-                                       "grb190114c_magic, mkn501_magic2005, pks2155_hess2006"):
+                                       "grb090510_lat_data, grb190114c_magic, "
+                                       "mkn501_magic2005, pks2155_hess2006"):
         load_source("crab")
 
 
