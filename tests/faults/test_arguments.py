@@ -158,7 +158,8 @@ CASES = [
                                           "zeta=1"], ["zeta"]),
     # limits and the event options
     ("limits-no-events", lambda f, t: ["limits", "--model", "JP"], ["--events"]),
-    ("limits-unpaired", lambda f, t: _limits(f["one"], "--source", GRB), ["pairs"]),
+    ("limits-unpaired", lambda f, t: _limits(f["one"], "--source", GRB),
+     ["--source grb090510_lat: no --events before it"]),
     ("limits-missing-file", lambda f, t: _limits(t / "missing.csv"), ["missing.csv"]),
     ("limits-on-outside-choice", lambda f, t: _limits(f["one"], "--on-outside", "keep"),
      ["--on-outside"]),

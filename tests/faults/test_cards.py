@@ -382,9 +382,10 @@ def test_source_card_at_the_bounds_loads(tmp_path):
 
 
 def test_builtin_source_cards_still_load(cli):
-    """The four built-in source cards are inside every bound (``bayeslag sources``)."""
+    """The built-in source cards are inside every bound (``bayeslag sources``)."""
     out = cli("sources", "--json").ok()
-    assert len(json.loads(out.stdout)["sources"]) == 4
+    # the paper's four and the GRB 090510 card built from the LAT photons (issue 13)
+    assert len(json.loads(out.stdout)["sources"]) == 5
 
 
 # ----------------------------------------------------------------------------------------------
