@@ -59,6 +59,7 @@ from bayeslag.events import (
     apply_selection,
     write_events,
 )
+from bayeslag.sources.card import CARD_NAME
 from bayeslag.sources.spectra import PowerLaw
 
 __all__ = ["BuildConfig", "BuildResult", "build_source", "write_build"]
@@ -113,6 +114,9 @@ class BuildConfig:
     note: str = ""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not CARD_NAME.match(self.name):
+            raise BuildError(f"name: card name {self.name!r} must start with a letter and "
+                             "contain only letters, digits, '_', '-' and '.'", field="name")
         if self.spectrum not in SPECTRUM_KINDS:
             raise BuildError(f"spectrum: unknown kind {self.spectrum!r}; expected one of "
                              f"{', '.join(SPECTRUM_KINDS)}", field="spectrum")
@@ -225,6 +229,24 @@ def _accepts(func: Callable[..., Any], name: str) -> bool:
                                  for p in params.values())
 
 
+def _check_template_options(builder: Callable[..., Any], options: Mapping[str, Any]) -> None:
+    """Refuse template options the builder does not take (before any work is done)."""
+    import inspect
+
+    try:
+        params = inspect.signature(builder).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    known = [n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY]
+    unknown = [k for k in options if k not in known]
+    if unknown:
+        raise BuildError(f"template option(s) {', '.join(unknown)}: not options of the "
+                         f"template builder; known: {', '.join(known)}",
+                         field="template_options")
+
+
 def _version() -> str:
     try:
         return importlib.metadata.version("bayeslag")
@@ -277,6 +299,8 @@ def build_source(source: SourceEvents | EventList, config: BuildConfig, *,
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
+    _check_template_options(template_builder or _default_template_builder(),
+                            config.template_options)
     if isinstance(source, EventList):
         source = SourceEvents(source, (), False)
     events = source.events

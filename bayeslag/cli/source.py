@@ -43,6 +43,7 @@ _BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
                   "background": "--background", "annulus": "--annulus",
                   "off_pulse": "--off-pulse", "redshift": "--redshift",
                   "t_window": "--t-window", "events_out": "--events-out",
+                  "name": "--name", "template_options": "--template-option",
                   **OPTION_OF_FIELD}
 
 

@@ -78,6 +78,7 @@ from bayeslag.sources.templates import (
 
 __all__ = [
     "AMPLITUDE_MAX",
+    "CARD_NAME",
     "ENERGY_RANGE",
     "INDEX_RANGE",
     "MAX_BACKGROUNDS",
@@ -128,7 +129,8 @@ MAX_BACKGROUNDS = 16
 MAX_PROVENANCE_CHARS = 1_000_000
 _CUTOFF_MIN = 0.1  # e_cut >= _CUTOFF_MIN × e_min
 
-_CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
+#: What a card name may be: a letter, then letters, digits, ``_``, ``-``, ``.``.
+CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
              "note", "references", "aliases", "window", "signal", "backgrounds",
              "provenance"}
@@ -344,7 +346,7 @@ def _get_index(path: Path, table: dict[str, Any], where: str) -> float:
 def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     check_keys(path, data, "", _TOP_KEYS, _TOP_REQUIRED)
     name = get_str(path, data, "name")
-    if not _CARD_NAME.match(name):
+    if not CARD_NAME.match(name):
         raise CardError(path, "name", f"card name {name!r} must start with a letter and "
                         "contain only letters, digits, '_', '-' and '.'")
     redshift = get_float(path, data, "redshift")
