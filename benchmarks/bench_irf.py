@@ -9,7 +9,10 @@ exposure correction (same 65-point grid). Times are after compilation (each sear
 before it is timed). Measures (i) the runs combined (sum of −2 ln L) and every run on its own
 (total), (ii) one run (33790), each IRF vs no-IRF, printing times and ratios.
 
-Run: .venv/bin/python benchmarks/bench_irf.py [--kind blocks|kde|pulses]
+Run: .venv/bin/python benchmarks/bench_irf.py [--kind blocks|kde|pulses] [--workflow]
+
+``--workflow``: the per-run data sets of ``bayeslag real`` instead (bands above each run's
+safe threshold, template 0.3–0.8 TeV, fit 0.8–10 TeV; ``workflows.real.hess_datasets``).
 
 Results (2 shared CPU cores, 2026-12 container, kind blocks, other jobs running beside it):
 see benchmarks/results/bench_irf.txt (written by this script).
@@ -61,36 +64,42 @@ def timed(f):
 
 def main():
     """Print the timing table (module doc)."""
+    from _machine import cpu_model, load_average
+
     from bayeslag.frequentist import lag_limits
-    from bayeslag.irf.limits import irf_lag_limits
+    from bayeslag.workflows.real import HESS_PKS2155, hess_datasets
 
     paths = sorted(glob.glob(str(DATA / "*.fits.gz")))
     if not paths:
         sys.exit(f"no DL3 runs under {DATA}")
-    sets = build(paths)
+    if "--workflow" in sys.argv:  # the configuration of bayeslag real (results/real)
+        _, sets, _ = hess_datasets(HESS_PKS2155, DATA.parents[1], None, lambda _text: None)
+        label = "bayeslag real configuration (workflows.real.HESS_PKS2155)"
+    else:
+        sets = build(paths)
+        label = f"kind {KIND}, bands of the module doc"
     n_ev = sum(int(np.sum(np.asarray(s.data.mask))) for s in sets)
-    lines = [f"kind {KIND}: {len(sets)} runs, {n_ev} fit-band events, "
-             f"{sum(s.source.model.seg_lo.shape[0] for s in sets)} segments"]
-    a, _ = timed(lambda: irf_lag_limits([(s.data, s.source) for s in sets], "JP"))
+    lines = [f"{label}: {len(sets)} runs, {n_ev} fit-band events, "
+             f"{sum(s.source.model.seg_lo.shape[0] for s in sets)} segments",
+             f"cpu: {cpu_model()}, load before: {load_average()}"]
+    # both through lag_limits (it dispatches IRF data sets to the IRF likelihood): the same
+    # scan grid, root search and warnings; timed after one compiling call each
+    a, _ = timed(lambda: lag_limits([(s.data, s.source) for s in sets], "JP"))
     b, _ = timed(lambda: lag_limits([(s.naive_data, s.naive_card) for s in sets], "JP"))
-    lines.append(f"(i) combined: IRF {a:.3f} s, no IRF {b:.3f} s, ratio {a / b:.2f}")
-    ta = tb = 0.0
-    for s in sets:
-        x, _ = timed(lambda s=s: irf_lag_limits([(s.data, s.source)], "JP"))
-        y, _ = timed(lambda s=s: lag_limits([(s.naive_data, s.naive_card)], "JP"))
-        ta, tb = ta + x, tb + y
-    lines.append(f"(i) each run alone, total: IRF {ta:.3f} s, no IRF {tb:.3f} s, "
-                 f"ratio {ta / tb:.2f}")
+    lines.append(f"(i) {len(sets)} runs combined: IRF {a:.3f} s, no IRF {b:.3f} s, "
+                 f"ratio {a / b:.2f}")
     one = next(s for s in sets if s.obs_id == 33790)
-    x, _ = timed(lambda: irf_lag_limits([(one.data, one.source)], "JP"))
+    x, _ = timed(lambda: lag_limits([(one.data, one.source)], "JP"))
     y, _ = timed(lambda: lag_limits([(one.naive_data, one.naive_card)], "JP"))
     lines.append(f"(ii) run 33790 ({int(np.sum(np.asarray(one.data.mask)))} events): IRF "
                  f"{x:.3f} s, no IRF {y:.3f} s, ratio {x / y:.2f}")
+    lines.append(f"load after: {load_average()}")
     text = "\n".join(lines)
     print(text)
     out = Path(__file__).resolve().parent / "results" / "bench_irf.txt"
-    out.write_text(f"command: .venv/bin/python benchmarks/bench_irf.py --kind {KIND}\n"
-                   f"machine: 2 shared CPU cores\n{text}\n")
+    flags = " --workflow" if "--workflow" in sys.argv else f" --kind {KIND}"
+    out.write_text(f"command: .venv/bin/python benchmarks/bench_irf.py{flags}\n"
+                   f"machine: 2 CPU cores\n{text}\n")
 
 
 if __name__ == "__main__":

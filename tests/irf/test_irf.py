@@ -112,7 +112,7 @@ def _brute_total(src, mu, nt, ne, npp=8):
     return float(np.sum(p * np.outer(wt.ravel(), we).ravel()))
 
 
-@pytest.mark.parametrize("mu", [0.0, -300.0])
+@pytest.mark.parametrize("mu", [0.0, pytest.param(-300.0, marks=pytest.mark.slow)])
 def test_density_integrates_to_one(irf_src, mu):
     """(a) ∫∫ p dt dE' = 1 over the window (GTIs, gap, moving threshold, 10 % dispersion).
 
@@ -124,6 +124,7 @@ def test_density_integrates_to_one(irf_src, mu):
     assert abs(total - 1.0) < 3e-6, total
 
 
+@pytest.mark.slow  # ~21 s: the full 288-node rule on every event
 def test_per_event_gauss_rule_matches_full_rule(setup, irf_src):
     """The 6-point per-event rule reproduces the full 288-node rule near the data's μ."""
     ev = simulate_dl3_like(5, setup, 20.0, 3500)
@@ -135,6 +136,7 @@ def test_per_event_gauss_rule_matches_full_rule(setup, irf_src):
         assert abs(a - b) < 1e-3, (mu, a, b)  # ≪ the 3.84 of a limit
 
 
+@pytest.mark.slow  # ~50 s: 35 000 DL3-like events; the coverage script measures the same
 def test_recovers_injected_lag_with_irf(setup, irf_src):
     """(c) 10 % resolution, threshold 0.2 → 0.6 TeV, GTI gap, 3 % background: λ = 400 s/TeV
     (JP) injected into 35 000 events is inside the IRF 3.84 interval.

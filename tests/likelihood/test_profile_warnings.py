@@ -143,6 +143,7 @@ def test_bimodal_profile_lists_every_crossing_and_warns(tmp_path):
     assert not res.infinite_on_scan and not res.infinite_at_zero
 
 
+@pytest.mark.slow  # ~15 s; the golden limits cases check the same on every default run
 def test_limits_unchanged_on_a_normal_case():
     """On simulated GRB 090510 data (seed 3, JP λ = 34.6) lag_limits gives what main computed:
     the public pieces source_profile/lambda_result (one source) and combined_profile (two
