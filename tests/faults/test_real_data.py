@@ -13,6 +13,7 @@ import pytest
 from faults.faultkit import assert_unchanged, snapshot
 
 pytestmark = pytest.mark.faults
+GROUP = "real-data path: source build, selections, real"
 
 
 @pytest.fixture(scope="module")
