@@ -99,7 +99,7 @@ def test_single_source_bayes_factor_is_the_kappa_ratio():
     prior = Prior("uniform", {"low": -w, "high": w}, key="lambda")
     z = {}
     for m in ("JP", "DSR2"):
-        lam = np.linspace(-w, w, 40001)
+        lam = np.linspace(-w, w, 12001)  # 0.5 s/TeV apart; the posterior σ is ~10
         z[m] = grid_posterior_values(lam, lambda_neg2_log_likelihood([(data, GRB)], m, lam),
                                      prior, 1, 73.0).log_evidence
     assert abs((z["DSR2"] - z["JP"]) - math.log(k_jp / k_d2)) < 0.02
