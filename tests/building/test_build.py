@@ -208,6 +208,7 @@ def test_power_law_coverage():
     assert 63 <= covered <= 101
 
 
+@pytest.mark.slow  # ~5 s: two maximum-likelihood fits of simulated spectra
 def test_cutoff_and_mixture_recovery():
     import jax
 

@@ -187,6 +187,7 @@ index = 2.5
     return card
 
 
+@pytest.mark.slow  # ~4 s: two real DL3 runs; test_dl3_build reads all 15
 def test_two_dl3_runs_form_one_source(capsys, tmp_path, hess_dir):
     from bayeslag.events import read_events
 

@@ -57,6 +57,7 @@ def empty_bin_case(tmp_path):
     return card, _data(t, e)
 
 
+@pytest.mark.slow  # ~6 s; tests/cli/test_cli_realdata.py checks the same warning by the CLI
 def test_empty_bin_template_warns_and_is_not_a_silent_detection(tmp_path):
     card, data = empty_bin_case(tmp_path)
     res = fq.lag_limits([(data, card)], "JP")

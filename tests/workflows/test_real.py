@@ -78,6 +78,7 @@ def test_grid_posterior_values_errors():
         grid_posterior_values([-0.5, 0.0, 0.5], [np.inf] * 3, prior, 1, 73.0)
 
 
+@pytest.mark.slow  # ~6 s: two 12 001-point likelihood scans
 def test_single_source_bayes_factor_is_the_kappa_ratio():
     """One source, one wide prior: ln B(DSR2 vs JP) = ln(|κ_JP|/|κ_DSR2|) to the grid's accuracy.
 
