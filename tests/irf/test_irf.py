@@ -112,8 +112,7 @@ def _brute_total(src, mu, nt, ne, npp=8):
     return float(np.sum(p * np.outer(wt.ravel(), we).ravel()))
 
 
-@pytest.mark.slow  # ~13 s for both μ: brute-force tensor quadrature
-@pytest.mark.parametrize("mu", [0.0, -300.0])
+@pytest.mark.parametrize("mu", [0.0, pytest.param(-300.0, marks=pytest.mark.slow)])
 def test_density_integrates_to_one(irf_src, mu):
     """(a) ∫∫ p dt dE' = 1 over the window (GTIs, gap, moving threshold, 10 % dispersion).
 
