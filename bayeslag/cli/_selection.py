@@ -70,8 +70,8 @@ def add_selection_options(p: argparse.ArgumentParser) -> None:
                    "trigger MET) or mjd:X (in the file's time system); --t-window and the "
                    "output times are relative to it")
     g.add_argument("--t-window", default=None, metavar="LO:HI",
-                   help="time window [s] relative to the reference (write --t-window=-1:5 "
-                   "for a negative LO)")
+                   help="time window [s] relative to the reference (a negative LO works: "
+                   "--t-window -1:5)")
     g.add_argument("--e-range", default=None, metavar="LO:HI", help="energy range [TeV]")
 
 

@@ -16,8 +16,6 @@ from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
 __all__ = ["register", "run"]
 
-_HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
-                     "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +49,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Read, select and summarise the events; optionally draw their light curve."""
-    from bayeslag.events import read_dl3_runs, select_time, summarize, write_events
+    from bayeslag.events import (
+        HESS_DR1_ATTRIBUTION,
+        read_dl3_runs,
+        select_time,
+        summarize,
+        write_events,
+    )
 
     paths = args.path
     if (args.t_start is not None or args.t_stop is not None) and (
@@ -90,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         written = plot_light_curve(
             events, args.bin_width, args.light_curve,
             title=f"{summary['source'] or Path(paths[0]).name}: {summary['num_events']} events",
-            attribution=_HESS_ATTRIBUTION if hess else "")
+            attribution=HESS_DR1_ATTRIBUTION if hess else "")
         summary["light_curve"] = [str(w) for w in written]
         lc = Path(args.light_curve)
         write_provenance(lc.with_name(lc.stem + ".provenance.json"),

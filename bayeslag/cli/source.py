@@ -35,8 +35,6 @@ from bayeslag.cli._selection import (
 
 __all__ = ["register", "run"]
 
-_HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
-                     "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 #: The option of each BuildError field.
 _BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
                   "fit_band": "--fit-band", "spectrum": "--spectrum",
@@ -131,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     """Build the card; print a table (or one JSON object)."""
     from bayeslag.building.pipeline import BuildConfig, build_source, write_build
     from bayeslag.building.selection import BuildError, read_source_events
-    from bayeslag.events import EventListError, SelectionError
+    from bayeslag.events import HESS_DR1_ATTRIBUTION, EventListError, SelectionError
 
     outputs = [args.out] + ([args.events_out] if args.events_out else [])
     check_outputs(outputs, args.overwrite, "--out/--events-out")
@@ -184,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
     out["written"] = [str(w) for w in written]
     out["timings_s"] = {"read": read_s, **result.timings}
     if source.dl3:
-        out["attribution"] = _HESS_ATTRIBUTION if "hess" in " ".join(
+        out["attribution"] = HESS_DR1_ATTRIBUTION if "hess" in " ".join(
             str(p) for p in source.paths).lower() or "H.E.S.S" in (
             source.events.meta.instrument or "") else ""
     if args.json:

@@ -54,7 +54,7 @@ from bayeslag.events.container import (
     EventMeta,
     SelectionReport,
 )
-from bayeslag.events.fits import FERMI_MJDREF
+from bayeslag.events.fits import FERMI_MJDREF, HESS_DR1_ATTRIBUTION
 from bayeslag.events.readwrite import read_dl3_runs, read_events, write_events
 from bayeslag.events.selection import (
     Selection,
@@ -74,6 +74,7 @@ __all__ = [
     "ENERGY_WARN_HIGH_TEV",
     "ENERGY_WARN_LOW_TEV",
     "FERMI_MJDREF",
+    "HESS_DR1_ATTRIBUTION",
     "EnergyUnitWarning",
     "EventList",
     "EventListError",

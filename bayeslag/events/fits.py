@@ -41,6 +41,9 @@ __all__ = ["FERMI_MJDREF", "header_float", "read_fits", "write_fits"]
 #: Fermi mission elapsed time reference: 2001-01-01T00:00:00 UTC = MJD 51910 + 64.184 s, in TT
 #: (Fermi Science Support Center, "Cicerone: Time in Fermi data analysis").
 FERMI_MJDREF = 51910.0 + 7.428703703703703e-4
+#: The attribution the H.E.S.S. DL3 DR1 terms of use ask for, printed with results of its runs.
+HESS_DR1_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
+                        "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 
 _NOTE_PREFIX = "bayeslag-note: "
 _NOTE_CONT = "bayeslag-note+ "

@@ -63,8 +63,6 @@ __all__ = [
     "selection_variants",
 ]
 
-HESS_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data release 1 "
-                    "(HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 #: The parts of the workflow, in the order they run.
 PARTS = ("grb090510-lat", "grb080916c-lat", "hess-dr1-pks2155", "combined", "selection")
 #: The result folder of each part (inside the output folder).
@@ -209,9 +207,7 @@ def limits_rows(datasets: Sequence[tuple[Any, Any]], models: Sequence[str],
         row["kappa_star"] = d["kappa_star"]
         row["crossings"] = d.get("crossings", [])
         row["infinite_fraction"] = d.get("infinite_fraction", 0.0)
-        row["excludes_zero"] = bool(
-            res.lambda_lim_low is not None and res.lambda_lim_high is not None
-            and not res.lambda_lim_low <= 0.0 <= res.lambda_lim_high)
+        row["excludes_zero"] = _excludes_zero(res.lambda_lim_low, res.lambda_lim_high)
         row["notes"] = list(d["notes"])
         row["seconds"] = round(time.perf_counter() - t0, 2)
         rows.append(row)
@@ -381,6 +377,20 @@ def _analyse(folder: Path, datasets: Sequence[tuple[Any, Any]], models: Sequence
             "prior": {"kind": prior.kind, "params": dict(prior.params)}}
 
 
+def _excludes_zero(low: float | None, high: float | None) -> bool:
+    """Whether a bounded 3.84 interval [low, high] leaves λ = 0 out."""
+    return low is not None and high is not None and not low <= 0.0 <= high
+
+
+def _run_row(obs_id: Any, likelihood: str, limits: Mapping[str, Any]) -> dict[str, Any]:
+    """One row of ``runs_jp.csv`` from a ``LagLimits.to_dict()`` (or a limits row)."""
+    return {"obs_id": obs_id, "likelihood": likelihood, "num_events": limits["num_events"],
+            "lambda_min": limits["lambda_min"], "lambda_lim_low": limits["lambda_lim_low"],
+            "lambda_lim_high": limits["lambda_lim_high"],
+            "excludes_zero": _excludes_zero(limits["lambda_lim_low"],
+                                            limits["lambda_lim_high"])}
+
+
 def _fmt(x: float | None) -> str:
     return "unbounded" if x is None else f"{x:.3g}"
 
@@ -509,30 +519,15 @@ def _hess_part(a: DL3Analysis, data_dir: Path, folder: Path, models: Sequence[st
     naive = [(s.naive_data, s.naive_card) for s in sets]
     per_run = []
     for s in sets:
-        for label, ds in (("irf", [(s.data, s.source)]), ("naive", [(s.naive_data,
-                                                                      s.naive_card)])):
-            r = lag_limits(ds, REFERENCE_MODEL, cosmo=cosmo).to_dict()
-            per_run.append({"obs_id": int(s.obs_id), "likelihood": label,
-                            "num_events": r["num_events"], "lambda_min": r["lambda_min"],
-                            "lambda_lim_low": r["lambda_lim_low"],
-                            "lambda_lim_high": r["lambda_lim_high"],
-                            "excludes_zero": bool(r["lambda_lim_low"] is not None
-                                                  and r["lambda_lim_high"] is not None
-                                                  and not r["lambda_lim_low"] <= 0
-                                                  <= r["lambda_lim_high"])})
-    comb = lag_limits(naive, REFERENCE_MODEL, cosmo=cosmo).to_dict()
-    per_run.append({"obs_id": "all", "likelihood": "naive", "num_events": comb["num_events"],
-                    "lambda_min": comb["lambda_min"], "lambda_lim_low": comb["lambda_lim_low"],
-                    "lambda_lim_high": comb["lambda_lim_high"],
-                    "excludes_zero": bool(comb["lambda_lim_low"] is not None
-                                          and comb["lambda_lim_high"] is not None
-                                          and not comb["lambda_lim_low"] <= 0
-                                          <= comb["lambda_lim_high"])})
-    jp = next(r for r in out["limits"] if r["model"] == REFERENCE_MODEL)
-    per_run.append({"obs_id": "all", "likelihood": "irf", "num_events": jp["num_events"],
-                    "lambda_min": jp["lambda_min"], "lambda_lim_low": jp["lambda_lim_low"],
-                    "lambda_lim_high": jp["lambda_lim_high"],
-                    "excludes_zero": jp["excludes_zero"]})
+        for label, ds in (("irf", [(s.data, s.source)]),
+                          ("naive", [(s.naive_data, s.naive_card)])):
+            per_run.append(_run_row(int(s.obs_id), label,
+                                    lag_limits(ds, REFERENCE_MODEL, cosmo=cosmo).to_dict()))
+    per_run.append(_run_row("all", "naive",
+                            lag_limits(naive, REFERENCE_MODEL, cosmo=cosmo).to_dict()))
+    # the IRF combination is the reference card's row of the table above (not recomputed)
+    per_run.append(_run_row("all", "irf", next(r for r in out["limits"]
+                                               if r["model"] == REFERENCE_MODEL)))
     atomic_write_text(folder / "runs_jp.csv", _csv_text(per_run))
     n_irf = sum(1 for r in per_run if r["likelihood"] == "irf" and r["obs_id"] != "all"
                 and r["excludes_zero"])
