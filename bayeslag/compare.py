@@ -240,8 +240,8 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
                    alternative_priors: Sequence[tuple[str, Prior]] | None = None,
                    seed: int = 0, num_warmup: int = 1000, num_samples: int = 1000,
                    num_chains: int = 4, num_live: int = 500, per_source: bool = True,
-                   progress: bool = False, cosmo: Cosmology = DEFAULT_COSMOLOGY
-                   ) -> Comparison:
+                   progress: bool = False, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+                   intrinsic: str | None = None, likelihood: str = "auto") -> Comparison:
     """Evidences of several cards for one data set, with the estimators asked for.
 
     Parameters
@@ -259,6 +259,12 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
     num_live : live points of the nested sampler.
     per_source : bool
         Also ln Z per source by quadrature (λ-only models, several sources).
+    intrinsic : {"none", "per-source", "hierarchical"}, optional
+        Source-intrinsic lags in every card's model (overrides the prior file's mode); each
+        card's τ_S posterior is recorded in ``config["intrinsic_tau"]``.
+    likelihood : {"auto", "exact", "interpolated"}
+        ``auto``: the μ interpolant of each source's likelihood for models with intrinsic lags
+        (:func:`bayeslag.numpyro_models.interpolated_data`), exact otherwise.
     """
     from bayeslag.evidence import jeffreys_reading, savage_dickey
     from bayeslag.inference import grid_posterior, sample
@@ -290,8 +296,9 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
         raise ValueError(f"--models: cards of different orders {sorted(orders)} share no λ "
                          "prior; use --lambda-prior loguniform-scale:LAMBDA_MIN_GEV:"
                          "LAMBDA_MAX_GEV (a prior on Λ)")
-    priors = base.with_lambda(lam_prior)
-    config = {"models": names, "methods": methods, "sources": [s.name for s in sources],
+    priors = base.with_lambda(lam_prior).with_intrinsic(intrinsic)
+    config = {"intrinsic": priors.intrinsic.mode, "likelihood": likelihood, "models": names,
+              "methods": methods, "sources": [s.name for s in sources],
               "lambda_prior": lam_prior.to_dict(), "priors": priors.to_dict(),
               "prior_file": None if prior_file is None else str(prior_file), "seed": seed,
               "num_warmup": num_warmup, "num_samples": num_samples, "num_chains": num_chains,
@@ -306,15 +313,24 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
             result.evidence[(name, "exact")] = _nolag_evidence(events, sources, cosmo)
             continue
         model = build_model(card, sources, priors, cosmo=cosmo)
-        data = model.data(events)
+        data = _prepared(model, model.data(events), likelihood)
         built[name] = (model, data)
         posterior = None
         if "bridge" in methods or not model.is_lambda_only:
             t0 = time.perf_counter()
             posterior = sample(model, data, rng_key=seed, num_warmup=num_warmup,
                                num_samples=num_samples, num_chains=num_chains,
-                               progress=progress, pointwise="source")
+                               progress=progress, pointwise="source",
+                               target_accept_prob=_target_accept(model))
             timings[f"{name}/nuts"] = time.perf_counter() - t0
+            if model.has_intrinsic:
+                taus = {}
+                for src in model.source_names:
+                    draws = np.asarray(posterior.posterior[f"tau.{src}"]).ravel()
+                    taus[src] = {"tau_mean": float(np.mean(draws)),
+                                 "tau_ci95": [float(q) for q in
+                                              np.quantile(draws, [0.025, 0.975])]}
+                result.config.setdefault("intrinsic_tau", {})[name] = taus
         for method in methods:
             if method == "quadrature" and not _quadrature_applies(model):
                 notes.append(f"{name}: quadrature skipped ({_num_free(model)} free parameters)")
@@ -378,14 +394,15 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
                 zs[name] = (method, result.evidence[(name, method)])
                 continue
             model = build_model(card, sources, priors.with_lambda(prior), cosmo=cosmo)
-            data = model.data(events)
+            data = _prepared(model, model.data(events), likelihood)
             if _quadrature_applies(model):
                 method, posterior = "quadrature", None
             else:
                 method = "bridge"
                 posterior = sample(model, data, rng_key=seed, num_warmup=num_warmup,
                                    num_samples=num_samples, num_chains=num_chains,
-                                   progress=progress, pointwise="source")
+                                   progress=progress, pointwise="source",
+                                   target_accept_prob=_target_accept(model))
             zs[name] = (method, _evidence(model, data, method, seed=seed, posterior=posterior,
                                           num_live=num_live))
         ref_z = zs[names[0]][1]
@@ -405,6 +422,23 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
     result.config["notes"] = notes
     result.config["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
     return result
+
+
+def _prepared(model: Any, data: Any, likelihood: str) -> Any:
+    """The data with the μ interpolant where ``likelihood`` asks for it (see compare_models)."""
+    from bayeslag.numpyro_models import interpolated_data
+
+    if likelihood not in ("auto", "exact", "interpolated"):
+        raise ValueError(f"likelihood must be auto, exact or interpolated, got {likelihood!r}")
+    if likelihood == "exact" or model.parameter_sites or (
+            likelihood == "auto" and not model.has_intrinsic):
+        return data
+    return interpolated_data(model, data)[0]
+
+
+def _target_accept(model: Any) -> float | None:
+    """0.95 for the hierarchical intrinsic-lag model (README "Intrinsic lags"), else default."""
+    return 0.95 if model.intrinsic.mode == "hierarchical" else None
 
 
 def single_source_notes(names: Sequence[str], cards: Mapping[str, DispersionCard | None],

@@ -47,6 +47,8 @@ __all__ = [
     "efunc",
     "hi_function",
     "hubble_rate",
+    "intrinsic_delay",
+    "intrinsic_mu",
     "kappa_basis",
     "kappa_star",
     "lambda_from_scale",
@@ -413,6 +415,41 @@ def delay(energy: jax.Array, lam: jax.Array, kappa: jax.Array, order: int,
     """
     factor = 0.5 * (order + 1)
     return lam * kappa * factor * (energy ** order - jnp.asarray(e_ref) ** order)
+
+
+def intrinsic_delay(energy: jax.Array, tau: jax.Array, z: jax.Array, order: int,
+                    e_ref: float | jax.Array = 0.0) -> jax.Array:
+    """Observed source-intrinsic delay Δt_int(E) = (1+z) τ ((E(1+z))^I − (E_ref(1+z))^I)  [s].
+
+    The source delays the emission of a photon of rest-frame energy E(1+z) by
+    τ ((E(1+z))^I − (E_ref(1+z))^I) in its own frame; the observer sees that delay stretched
+    by (1+z) (PHYSICS.md, "Source-intrinsic lags"). For I = 1 it is τ (1+z)² (E − E_ref).
+
+    Parameters
+    ----------
+    energy : array [TeV]
+        Observed energy.
+    tau : float or array [s TeV^-I]
+        Intrinsic lag coefficient in the source frame; τ > 0 delays high energies.
+    z : float or array
+        Redshift of the source.
+    order : int
+        Power I of the energy dependence (static; the propagation order unless chosen otherwise).
+    e_ref : float [TeV]
+        Observed reference energy (the source card's ``e_ref``).
+    """
+    stretch = 1.0 + jnp.asarray(z)
+    return stretch * tau * ((energy * stretch) ** order - (jnp.asarray(e_ref) * stretch) ** order)
+
+
+def intrinsic_mu(tau: jax.Array, z: jax.Array, order: int) -> jax.Array:
+    """The propagation lag μ = λκ_* [s TeV^-I] that equals an intrinsic lag τ of the same order.
+
+    Δt_int(E) = μ_int (I+1)/2 (E^I − E_ref^I) with μ_int = 2 (1+z)^(I+1) τ / (I+1), so a source's
+    total lag is that of :func:`delay` at μ = λκ_*(z) + μ_int: the likelihood needs no new
+    function, only a shifted μ.
+    """
+    return 2.0 * (1.0 + jnp.asarray(z)) ** (order + 1) * jnp.asarray(tau) / (order + 1)
 
 
 def lambda_from_scale(scale_gev: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:

@@ -48,6 +48,22 @@ Prior file layout (every table optional)::
     a = 85.5
     b = 14.5
 
+    [intrinsic]                   # source-intrinsic lags (README: "Intrinsic lags")
+    mode = "hierarchical"         # "none" (default), "per-source" or "hierarchical"
+    [intrinsic.tau]               # per-source mode: τ_S priors [s TeV^-I, source frame]
+    grb090510_lat = { dist = "normal", loc = 0.0, scale = 2.0 }
+    [intrinsic.classes]           # hierarchical mode: class of a source (default: its card's)
+    grb090510_lat_data = "grb"
+    [intrinsic.population.grb]    # hyperpriors of a class: τ_S = mean + scale · ε_S
+    mean = { dist = "normal", loc = 0.0, scale = 2.0 }
+    scale = { dist = "halfnormal", scale = 2.0 }
+
+    [template.grb090510_lat_data] # the emission profile of a source, sampled
+    kind = "flexible"             # "card" (default), "sampled" or "flexible"
+    num_basis = 24                # flexible: Gaussian basis functions over the window
+    length_scale = { dist = "lognormal", loc = -2.0, scale = 0.5 }   # [s], of the GP
+    amplitude = { dist = "halfnormal", scale = 2.0 }                 # GP sd of log heights
+
 Parameters not named keep their card values (card defaults for the dispersion parameters).
 Which nuisance fields each source has is listed by
 :func:`bayeslag.numpyro_models.nuisance_fields`.
@@ -77,12 +93,18 @@ from bayeslag._internal.toml import MAX_DEPTH, CardError, read_toml
 
 __all__ = [
     "DISTRIBUTIONS",
+    "INTRINSIC_MODES",
+    "INTRINSIC_PARAMETERISATIONS",
     "LAMBDA_SCALE_RANGE",
     "MAX_VECTOR",
+    "SOURCE_CLASSES",
+    "TEMPLATE_KINDS",
     "TRUNCATION_SCALES",
+    "IntrinsicConfig",
     "Prior",
     "PriorConfig",
     "PriorError",
+    "TemplateConfig",
     "load_priors",
     "parse_lambda_prior",
     "parse_priors",
@@ -425,6 +447,190 @@ def _as_number_or_vector(value: Any, loc: tuple[str, str]) -> float | tuple[floa
     return out
 
 
+#: Intrinsic-lag models: none; one τ_S per source with its own prior; τ_S from a population
+#: per source class (non-centred: τ_S = mean_c + scale_c · ε_S, ε_S ~ N(0, 1)).
+INTRINSIC_MODES = ("none", "per-source", "hierarchical")
+#: Coordinates NUTS samples the intrinsic lags in: ``aligned`` (each source's total lag
+#: μ_S = λκ_S + μ_int,S, which its data pin down, with τ_S derived) or ``non-centred``
+#: (ε_S with τ_S = mean_c + scale_c · ε_S). Same model, different geometry (README).
+INTRINSIC_PARAMETERISATIONS = ("aligned", "non-centred")
+#: Source classes of the hierarchical intrinsic-lag model (a source card's ``class``).
+SOURCE_CLASSES = ("agn_flare", "grb", "pulsar")
+#: How a source's emission profile enters a fit: the card's (fixed unless nuisance priors
+#: sample its fields), every pulse parameter sampled with default priors, or a flexible
+#: profile (a Gaussian basis over the window whose log heights have a Gaussian-process prior).
+TEMPLATE_KINDS = ("card", "sampled", "flexible")
+#: Largest number of basis functions of a flexible template.
+MAX_BASIS = 200
+
+
+@dataclass(frozen=True)
+class IntrinsicConfig:
+    """Source-intrinsic lags of a fit (the ``[intrinsic]`` table of a prior file).
+
+    Attributes
+    ----------
+    mode : str
+        One of :data:`INTRINSIC_MODES`.
+    parameterisation : str
+        One of :data:`INTRINSIC_PARAMETERISATIONS`.
+    tau : dict of source name → Prior
+        Per-source priors on τ_S [s TeV^-I] (``per-source`` mode); sources not named get the
+        default of :func:`bayeslag.numpyro_models.default_intrinsic_scale`.
+    classes : dict of source name → class
+        Class of a source for the ``hierarchical`` mode (default: the card's ``class``).
+    population : dict of class → {"mean": Prior, "scale": Prior}
+        Hyperpriors per class (``hierarchical``); missing ones get the documented defaults.
+    """
+
+    mode: str = "none"
+    parameterisation: str = "aligned"
+    tau: dict[str, Prior] = field(default_factory=dict, hash=False)
+    classes: dict[str, str] = field(default_factory=dict, hash=False)
+    population: dict[str, dict[str, Prior]] = field(default_factory=dict, hash=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table as a plain dict (for provenance and JSON output)."""
+        return {"mode": self.mode, "parameterisation": self.parameterisation,
+                "tau": {k: v.to_dict() for k, v in self.tau.items()},
+                "classes": dict(self.classes),
+                "population": {c: {k: v.to_dict() for k, v in t.items()}
+                               for c, t in self.population.items()}}
+
+
+@dataclass(frozen=True)
+class TemplateConfig:
+    """How one source's emission profile is sampled (a ``[template.SOURCE]`` table).
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`TEMPLATE_KINDS`.
+    num_basis : int
+        Basis functions of a ``flexible`` profile.
+    length_scale, amplitude : Prior or None
+        Hyperpriors of the flexible profile's Gaussian process (length scale [s], standard
+        deviation of the log heights); None: the defaults of
+        :mod:`bayeslag.numpyro_models.templates`.
+    """
+
+    kind: str = "card"
+    num_basis: int = 24
+    length_scale: Prior | None = None
+    amplitude: Prior | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table as a plain dict."""
+        out: dict[str, Any] = {"kind": self.kind}
+        if self.kind == "flexible":
+            out["num_basis"] = self.num_basis
+            for k in ("length_scale", "amplitude"):
+                v = getattr(self, k)
+                if v is not None:
+                    out[k] = v.to_dict()
+        return out
+
+
+def _parse_intrinsic(path: str, raw: Any) -> IntrinsicConfig:
+    if not isinstance(raw, dict):
+        raise PriorError(path, "intrinsic", "expected a table [intrinsic]")
+    allowed = {"mode", "parameterisation", "tau", "classes", "population"}
+    for key in raw:
+        if key not in allowed:
+            raise PriorError(path, f"intrinsic.{key}",
+                             f"unknown key; allowed are {', '.join(sorted(allowed))}")
+    mode = raw.get("mode", "none")
+    if mode not in INTRINSIC_MODES:
+        raise PriorError(path, "intrinsic.mode", f"expected one of {', '.join(INTRINSIC_MODES)}, "
+                         f"got {mode!r}")
+    param = raw.get("parameterisation", "aligned")
+    if param not in INTRINSIC_PARAMETERISATIONS:
+        raise PriorError(path, "intrinsic.parameterisation", f"expected one of "
+                         f"{', '.join(INTRINSIC_PARAMETERISATIONS)}, got {param!r}")
+    tau: dict[str, Prior] = {}
+    table = raw.get("tau", {})
+    if not isinstance(table, dict):
+        raise PriorError(path, "intrinsic.tau", "expected a table of source = prior")
+    for source, value in table.items():
+        prior = _prior_from_value(path, f"intrinsic.tau.{source}", value)
+        if prior.kind in _LAMBDA_ONLY or prior.size is not None:
+            raise PriorError(path, f"intrinsic.tau.{source}", "expected a scalar prior on τ "
+                             "(not loguniform_scale)")
+        tau[source] = prior
+    classes = raw.get("classes", {})
+    if not isinstance(classes, dict):
+        raise PriorError(path, "intrinsic.classes", "expected a table of source = class")
+    for source, cls in classes.items():
+        if cls not in SOURCE_CLASSES:
+            raise PriorError(path, f"intrinsic.classes.{source}", f"expected one of "
+                             f"{', '.join(SOURCE_CLASSES)}, got {cls!r}")
+    population: dict[str, dict[str, Prior]] = {}
+    table = raw.get("population", {})
+    if not isinstance(table, dict):
+        raise PriorError(path, "intrinsic.population", "expected tables [intrinsic.population."
+                         "CLASS]")
+    for cls, hyper in table.items():
+        where = f"intrinsic.population.{cls}"
+        if cls not in SOURCE_CLASSES:
+            raise PriorError(path, where, f"unknown class; expected one of "
+                             f"{', '.join(SOURCE_CLASSES)}")
+        if not isinstance(hyper, dict):
+            raise PriorError(path, where, "expected a table with mean and scale")
+        for key in hyper:
+            if key not in ("mean", "scale"):
+                raise PriorError(path, f"{where}.{key}", "unknown key; allowed are mean, scale")
+        population[cls] = {k: _prior_from_value(path, f"{where}.{k}", v)
+                           for k, v in hyper.items()}
+        for k, prior in population[cls].items():
+            if prior.kind in _LAMBDA_ONLY or prior.size is not None:
+                raise PriorError(path, f"{where}.{k}", "expected a scalar prior")
+        scale = population[cls].get("scale")
+        if scale is not None and scale.support()[0] < 0:
+            raise PriorError(path, f"{where}.scale", f"{scale.describe()} allows negative "
+                             "scales: use halfnormal, lognormal, loguniform or a uniform "
+                             "with low >= 0")
+    return IntrinsicConfig(mode=mode, parameterisation=param, tau=tau, classes=dict(classes),
+                           population=population)
+
+
+def _parse_template(path: str, source: str, raw: Any) -> TemplateConfig:
+    where = f"template.{source}"
+    if not isinstance(raw, dict):
+        raise PriorError(path, where, "expected a table with key 'kind'")
+    allowed = {"kind", "num_basis", "length_scale", "amplitude"}
+    for key in raw:
+        if key not in allowed:
+            raise PriorError(path, f"{where}.{key}",
+                             f"unknown key; allowed are {', '.join(sorted(allowed))}")
+    kind = raw.get("kind", "card")
+    if kind not in TEMPLATE_KINDS:
+        raise PriorError(path, f"{where}.kind", f"expected one of {', '.join(TEMPLATE_KINDS)}, "
+                         f"got {kind!r}")
+    if kind != "flexible":
+        extra = sorted(set(raw) - {"kind"})
+        if extra:
+            raise PriorError(path, f"{where}.{extra[0]}", f"only a flexible template takes "
+                             f"{extra[0]}")
+        return TemplateConfig(kind=kind)
+    num = raw.get("num_basis", 24)
+    if isinstance(num, bool) or not isinstance(num, int) or not 2 <= num <= MAX_BASIS:
+        raise PriorError(path, f"{where}.num_basis", f"expected an integer in [2, {MAX_BASIS}], "
+                         f"got {num!r}")
+    hyper = {}
+    for key in ("length_scale", "amplitude"):
+        if key in raw:
+            prior = _prior_from_value(path, f"{where}.{key}", raw[key])
+            if prior.kind in _LAMBDA_ONLY or prior.size is not None or (
+                    not prior.is_fixed and prior.support()[0] < 0):
+                raise PriorError(path, f"{where}.{key}", f"{prior.describe()}: expected a "
+                                 "scalar prior on positive values (lognormal, halfnormal, "
+                                 "loguniform)")
+            if prior.is_fixed and prior.support()[0] <= 0:
+                raise PriorError(path, f"{where}.{key}", "expected a positive value")
+            hyper[key] = prior
+    return TemplateConfig(kind="flexible", num_basis=num, **hyper)
+
+
 @dataclass(frozen=True)
 class PriorConfig:
     """All priors of a fit.
@@ -437,6 +643,10 @@ class PriorConfig:
         Priors on the dispersion card's parameters (``fixed`` holds one at a value).
     nuisance : dict of source name → dict of field → Prior
         Per-source nuisance parameters (fields of the source card).
+    intrinsic : IntrinsicConfig
+        Source-intrinsic lags (default: none).
+    templates : dict of source name → TemplateConfig
+        How each source's emission profile is sampled (default: the card's).
     path : str
         The file the priors came from (empty if built in code).
     """
@@ -445,6 +655,17 @@ class PriorConfig:
     parameters: dict[str, Prior] = field(default_factory=dict, hash=False)
     nuisance: dict[str, dict[str, Prior]] = field(default_factory=dict, hash=False)
     path: str = ""
+    intrinsic: IntrinsicConfig = field(default_factory=IntrinsicConfig, hash=False)
+    templates: dict[str, TemplateConfig] = field(default_factory=dict, hash=False)
+
+    def with_intrinsic(self, mode: str | None) -> PriorConfig:
+        """A copy whose intrinsic-lag mode is ``mode`` (None keeps the file's)."""
+        if mode is None:
+            return self
+        if mode not in INTRINSIC_MODES:
+            raise PriorError("--intrinsic", "intrinsic", f"expected one of "
+                             f"{', '.join(INTRINSIC_MODES)}, got {mode!r}")
+        return replace(self, intrinsic=replace(self.intrinsic, mode=mode))
 
     def with_lambda(self, prior: Prior | str | None) -> PriorConfig:
         """A copy whose λ prior is replaced (a spec string is parsed); None keeps it."""
@@ -468,6 +689,8 @@ class PriorConfig:
             "parameters": {k: v.to_dict() for k, v in self.parameters.items()},
             "nuisance": {s: {f: p.to_dict() for f, p in fs.items()}
                          for s, fs in self.nuisance.items()},
+            "intrinsic": self.intrinsic.to_dict(),
+            "templates": {s: t.to_dict() for s, t in self.templates.items()},
             "path": self.path,
         }
 
@@ -510,7 +733,8 @@ def _leaves(path: str, table: dict[str, Any], prefix: str, where: str, depth: in
 def parse_priors(data: dict[str, Any], path: str | Path = "<priors>") -> PriorConfig:
     """A :class:`PriorConfig` from the parsed TOML of a prior file."""
     path = str(path)
-    allowed = {"lambda", "parameters", "nuisance", "title", "note", "references"}
+    allowed = {"lambda", "parameters", "nuisance", "intrinsic", "template", "title", "note",
+               "references"}
     for key in data:
         if key not in allowed:
             raise PriorError(path, key, f"unknown table; allowed are {', '.join(sorted(allowed))}")
@@ -549,7 +773,14 @@ def parse_priors(data: dict[str, Any], path: str | Path = "<priors>") -> PriorCo
                 raise PriorError(path, f"nuisance.{source}.{fname}.dist",
                                  f"{prior.kind} is a prior on λ only")
         nuisance[source] = dict(leaves)
-    return PriorConfig(lam=lam, parameters=params, nuisance=nuisance, path=path)
+    intrinsic = _parse_intrinsic(path, data["intrinsic"]) if "intrinsic" in data else \
+        IntrinsicConfig()
+    raw = data.get("template", {})
+    if not isinstance(raw, dict):
+        raise PriorError(path, "template", "expected tables [template.SOURCE]")
+    templates = {source: _parse_template(path, source, value) for source, value in raw.items()}
+    return PriorConfig(lam=lam, parameters=params, nuisance=nuisance, path=path,
+                       intrinsic=intrinsic, templates=templates)
 
 
 def load_priors(path: str | Path) -> PriorConfig:

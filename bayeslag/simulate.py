@@ -17,6 +17,11 @@ How
   (the one delay function of the package), and only candidates observed inside the window are
   kept. That gives exactly Γ_s(E) C(t − Δt(E)) on the window. The first n_s accepted
   candidates (in draw order) fill the signal slots.
+* A source-intrinsic lag τ (PHYSICS.md, "Source-intrinsic lags") adds Δt_int(E) =
+  (1+z) τ ((E(1+z))^I − (E_ref(1+z))^I), which is the propagation delay at μ_int =
+  :func:`bayeslag.physics.intrinsic_mu` (same order I): the kernel runs with the total
+  μ = λκ_* + μ_int, as λ + μ_int/κ_* with κ_* (κ_* ≠ 0) or as μ with κ = 1 (κ_* = 0, e.g. no
+  dispersion model). τ = 0 runs exactly the code of a simulation without it.
 * Sizes: the number of candidates comes from the acceptance probability (quadrature of
   N_s(λ)) and binomial quantiles, and each background's draws from a binomial quantile of
   its class count, so that a shortfall has probability ~1e-9 per realisation. A short
@@ -55,7 +60,7 @@ from bayeslag import cards
 from bayeslag._internal.config import require_x64
 from bayeslag._internal.jaxtools import as_key, int_seed
 from bayeslag.cards import DispersionCard
-from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, delay, kappa_star
+from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, delay, intrinsic_mu, kappa_star
 from bayeslag.sources import SourceCard, SourceModel, choose, load_source
 
 #: Most events (all realisations) one :func:`simulate` call makes: XLA indexes with int32.
@@ -286,6 +291,7 @@ class SimulatedBatch:
     source, instrument, model : str
         Card names (model ``"none"`` when simulated without a dispersion card).
     lam : float [s TeV^-I]
+        The propagation lag λ (without the intrinsic lag).
     order : int
     kappa : float
         κ_*(z) of the source under the model.
@@ -301,6 +307,9 @@ class SimulatedBatch:
         How the batch was made (no seed: the same text for any seed).
     seed : int or None
         The integer seed, when one was given.
+    intrinsic_lag : float [s TeV^-I]
+        Source-intrinsic lag τ in the source frame (order ``order``; 0 for none): the events
+        carry the delay λκ_*(I+1)/2 (E^I − E_ref^I) + (1+z) τ ((E(1+z))^I − (E_ref(1+z))^I).
     """
 
     time: np.ndarray
@@ -320,6 +329,7 @@ class SimulatedBatch:
     component_names: tuple[str, ...]
     description: str
     seed: int | None = None
+    intrinsic_lag: float = 0.0
 
     @property
     def num_realizations(self) -> int:
@@ -389,10 +399,18 @@ def _frozen(a: Any, dtype: Any) -> np.ndarray:
     return out
 
 
+def _finite_number(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
 def simulate(rng_key: Any, source: SourceCard | str | Path,
              model: DispersionCard | str | Path | None, lam: float, *, boost: float = 1,
              num_realizations: int = 1, mode: str = "fixed", params: Any = None,
-             cosmo: Cosmology = DEFAULT_COSMOLOGY) -> SimulatedBatch:
+             cosmo: Cosmology = DEFAULT_COSMOLOGY,
+             intrinsic_lag: float = 0.0) -> SimulatedBatch:
     """Simulate realisations of a source with an injected lag (paper sec. III.A).
 
     Parameters
@@ -414,6 +432,11 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
     params : mapping or sequence, optional
         Parameters of the dispersion card (defaults if omitted).
     cosmo : Cosmology
+    intrinsic_lag : float [s TeV^-I]
+        Source-intrinsic lag τ in the source frame, of the model's order I (I = 1 with
+        ``model=None``): adds Δt_int(E) = (1+z) τ ((E(1+z))^I − (E_ref(1+z))^I) to every
+        signal photon (PHYSICS.md, "Source-intrinsic lags"). 0 (the default) gives exactly
+        the events of a call without it; with ``model=None`` it is a pure intrinsic lag.
 
     Returns
     -------
@@ -441,6 +464,10 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
         raise ValueError(f"boost must be a positive number, got {boost!r}")
     if not math.isfinite(float(lam)):
         raise ValueError(f"lam must be finite, got {lam!r}")
+    if isinstance(intrinsic_lag, bool | str) or not _finite_number(intrinsic_lag):
+        raise ValueError(f"intrinsic_lag must be a finite number [s/TeV^I], got "
+                         f"{intrinsic_lag!r}")
+    tau = float(intrinsic_lag) + 0.0  # -0.0 → 0.0
     num_realizations = int(num_realizations)
     mean_events = boost * card.num_events
     if mean_events * num_realizations > MAX_BATCH_EVENTS:
@@ -463,18 +490,30 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
     max_count = int(counts.max())
 
     src = card.model()
-    lam_j, kappa_j = jnp.float64(lam), jnp.float64(kappa)
+    mu_int = 0.0
+    if tau == 0.0:  # exactly the kernel inputs of a simulation without an intrinsic lag
+        lam_j, kappa_j = jnp.float64(lam), jnp.float64(kappa)
+        with_tau = ""
+    else:
+        # total μ = λκ_* + μ_int, passed as (λ + μ_int/κ_*, κ_*), or as (μ, 1) where κ_* = 0
+        mu_int = float(intrinsic_mu(jnp.float64(tau), jnp.float64(card.redshift), order))
+        lam_eff = float(lam) + mu_int / kappa if kappa != 0.0 else math.inf
+        if math.isfinite(lam_eff):
+            lam_j, kappa_j = jnp.float64(lam_eff), jnp.float64(kappa)
+        else:
+            lam_j, kappa_j = jnp.float64(float(lam) * kappa + mu_int), jnp.float64(1.0)
+        with_tau = f" with intrinsic lag tau = {tau:g} s/TeV^{order}"
     acceptance = float(signal_acceptance(src, lam_j, kappa_j, order))
     if not (math.isfinite(acceptance) and acceptance > 0.0):
         raise ValueError(f"source {card.name}: no signal emission can be observed inside the "
-                         f"window at lam = {lam} (acceptance {acceptance}); check the template "
-                         "and the window")
+                         f"window at lam = {lam}{with_tau} (acceptance {acceptance}); check the "
+                         "template and the window")
     if acceptance < MIN_ACCEPTANCE:
-        raise ValueError(f"source {card.name}: at lam = {lam:g} only a fraction {acceptance:.3g} "
-                         f"of the signal emission arrives inside the window (at least "
-                         f"{MIN_ACCEPTANCE:g} needed: events are drawn by rejection); the lag "
-                         "moves nearly all the signal out of the window: use a smaller lag or a "
-                         "wider window")
+        raise ValueError(f"source {card.name}: at lam = {lam:g}{with_tau} only a fraction "
+                         f"{acceptance:.3g} of the signal emission arrives inside the window "
+                         f"(at least {MIN_ACCEPTANCE:g} needed: events are drawn by rejection); "
+                         "the lag moves nearly all the signal out of the window: use a smaller "
+                         "lag or a wider window")
     w_s = card.signal_fraction
     num_candidates = _num_candidates(_class_bound(max_count, w_s), acceptance)
     if num_candidates * num_realizations > MAX_BATCH_EVENTS:
@@ -516,6 +555,10 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
                 + (f", params {dict(zip(disp.parameters, theta, strict=True))}"
                    if disp is not None and disp.parameters else "")
                 + f", H0 = {cosmo.H0:g}, Om0 = {cosmo.Om0:g})")
+    if tau != 0.0:
+        lag_text += (f", intrinsic lag tau = {tau:g} s/TeV^{order} in the source frame "
+                     f"(mu_int = {mu_int:.6g} s/TeV^{order}, total lam*kappa_* + mu_int = "
+                     f"{float(lam) * kappa + mu_int:.6g} s/TeV^{order})")
     description = (f"bayeslag.simulate: {num_realizations} realisation(s) of source "
                    f"{card.name} ({card.instrument or 'no instrument'}, z = {card.redshift:g}), "
                    f"{lag_text}, boost {boost:g}, mode {mode} "
@@ -528,4 +571,5 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
         source=card.name, instrument=card.instrument, model=model_name, lam=float(lam),
         order=order, kappa=kappa, e_ref=card.e_ref, boost=float(boost), mode=mode,
         params=theta, component_names=names, description=description, seed=seed,
+        intrinsic_lag=tau,
     )

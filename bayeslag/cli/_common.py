@@ -244,6 +244,18 @@ def add_cosmology_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--Om0", type=finite_float, default=0.315, help="matter density (0.315); flat")
 
 
+def add_intrinsic_options(p: argparse.ArgumentParser) -> None:
+    """``--intrinsic`` (source-intrinsic lags) and ``--likelihood`` (μ interpolant or exact)."""
+    p.add_argument("--intrinsic", choices=("none", "per-source", "hierarchical"), default=None,
+                   help="source-intrinsic lags tau_S: none (default), per source with its own "
+                        "prior, or hierarchical per source class; default priors in the README "
+                        "(Intrinsic lags); overrides the prior file's [intrinsic] mode")
+    p.add_argument("--likelihood", choices=("auto", "exact", "interpolated"), default="auto",
+                   help="auto (default): the exact-to-1e-3 interpolant of each source's "
+                        "likelihood in mu for models with intrinsic lags and fixed "
+                        "profiles, exact otherwise")
+
+
 class _OrderedAppend(argparse.Action):
     """``append``, also recording the order of ``--events``/``--source`` (``args.event_order``)."""
 

@@ -8,6 +8,7 @@ import json
 from bayeslag.cli._common import (
     add_cosmology_options,
     add_event_options,
+    add_intrinsic_options,
     check_counts,
     cosmology,
     csv_list,
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--evidence", default="quadrature,bridge,nested", metavar="METHODS",
                    help="comma list of quadrature, bridge, nested (default: all three)")
     p.add_argument("--prior", metavar="FILE", default=None)
+    add_intrinsic_options(p)
     p.add_argument("--lambda-prior", metavar="SPEC", default=None,
                    help="as in bayeslag fit; default: one uniform prior for all cards")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -73,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
                                 num_live=args.num_live, per_source=not args.no_per_source,
                                 progress=args.progress, cosmo=cosmology(args),
                                 command=getattr(args, "argv", None),
-                                overwrite=args.overwrite)
+                                overwrite=args.overwrite, intrinsic=args.intrinsic,
+                                likelihood=args.likelihood)
     if args.json:
         doc = result_json(result)
         if scan_notes:

@@ -12,6 +12,7 @@ from bayeslag.cli._common import (
     CLIError,
     add_cosmology_options,
     add_event_options,
+    add_intrinsic_options,
     check_counts,
     cosmology,
     event_source_pairs,
@@ -58,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--accept-failed-diagnostics", action="store_true",
                    help=f"exit 0 even if the diagnostics fail (else exit "
                    f"{EXIT_DIAGNOSTICS_FAILED}; results are written in both cases)")
+    add_intrinsic_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-dashboard", action="store_true", help="skip the PNG/HTML dashboard")
     add_event_options(p)
@@ -94,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
                       cosmo=cosmology(args), chain_method=args.chain_method,
                       pointwise=args.pointwise, dashboard=not args.no_dashboard,
                       command=getattr(args, "argv", None), overwrite=args.overwrite,
-                      scan_notes=scan_notes)
+                      scan_notes=scan_notes, intrinsic=args.intrinsic,
+                      likelihood=args.likelihood)
     if args.json:
         print(dumps(summary))
     else:
@@ -133,6 +136,10 @@ def print_fit_summary(summary: Mapping[str, Any], out: Path) -> None:
     print(f"  R-hat max {fmt(max(summary['r_hat'].values()))}, ESS bulk min "
           f"{fmt(min(summary['ess_bulk'].values()))}, divergences {summary['divergences']}, "
           f"diagnostics {'ok' if summary['diagnostics_ok'] else 'FAILED'}")
+    intrinsic = summary.get("intrinsic", {})
+    for name, entry in intrinsic.get("sources", {}).items():
+        print(f"  tau[{name}] ({intrinsic['mode']}): mean {fmt(entry['tau_mean'])} "
+              f"{intrinsic['unit']}, 95 % {fmt(entry['tau_ci95'])}")
     for note in summary.get("profile_warnings", []):
         print(f"  WARNING: {note[len('WARNING: '):] if note.startswith('WARNING: ') else note}")
     print(f"  wrote {out / 'posterior.nc'}, {out / 'summary.json'}"

@@ -17,6 +17,7 @@ from bayeslag.cli import (
     coverage,
     events,
     fit,
+    intrinsic,
     kappa,
     limits,
     models,
@@ -59,7 +60,7 @@ class Parser(argparse.ArgumentParser):
 
 #: The command modules in the order ``bayeslag --help`` lists them.
 COMMANDS = (models, kappa, sources, simulate, events, source, limits, coverage, fit, compare,
-            reproduce, real)
+            reproduce, real, intrinsic)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from bayeslag.cli._common import (
     CLIError,
@@ -17,7 +19,7 @@ from bayeslag.cli._common import (
     seed,
 )
 
-__all__ = ["MAX_BOOST", "MAX_REALIZATIONS", "register", "run"]
+__all__ = ["MAX_BOOST", "MAX_REALIZATIONS", "intrinsic_lags", "register", "run"]
 
 #: Most realisations one command simulates (more: run several commands with other seeds).
 MAX_REALIZATIONS = 1_000_000
@@ -35,6 +37,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="λ [s/TeV^I]; 0 for no lag (34.6 is Λ = E_P for JP at H0 = 73)")
     p.add_argument("--order", type=int, default=None,
                    help="order I; selects the card's order-I variant (JP --order 2 → JP2)")
+    p.add_argument("--intrinsic-lag", action="append", metavar="TAU|SOURCE=TAU",
+                   help="source-intrinsic lag τ [s/TeV^I, order I of the model] in the source "
+                   "frame, added to the propagation lag: the delay (1+z) τ ((E(1+z))^I − "
+                   "(E_ref(1+z))^I); TAU for every source or SOURCE=TAU for one (repeatable; "
+                   "SOURCE=TAU overrides TAU for that source); default 0; write a negative "
+                   "value in exponent form as --intrinsic-lag=-1e-3")
     p.add_argument("--boost", type=finite_float, default=1.0, help="× the card's number of events")
     p.add_argument("--realizations", type=int, default=1)
     p.add_argument("--seed", type=seed, default=0)
@@ -49,6 +57,50 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run_command=run)
 
 
+def _tau(item: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise CLIError(f"--intrinsic-lag {item}: expected a number, got {text.strip()!r}"
+                       ) from None
+    if not math.isfinite(value):
+        raise CLIError(f"--intrinsic-lag {item}: expected a finite number, got "
+                       f"{text.strip()!r}")
+    return value
+
+
+def intrinsic_lags(items: Sequence[str] | None, sources: Sequence[Any]) -> dict[str, float]:
+    """τ [s/TeV^I] of each source (by card name) from the ``--intrinsic-lag`` options.
+
+    ``TAU`` sets every source, ``SOURCE=TAU`` one source (its card name or an alias), and
+    overrides ``TAU`` for it; a source named twice, ``TAU`` given twice, an unknown source
+    or a non-finite number is a :class:`CLIError`.
+    """
+    names = {}
+    for card in sources:
+        for n in (card.name, *card.aliases):
+            names.setdefault(n, card.name)
+    every: float | None = None
+    one: dict[str, float] = {}
+    for item in items or []:
+        if "=" in item:
+            key, text = (part.strip() for part in item.split("=", 1))
+            if key not in names:
+                raise CLIError(f"--intrinsic-lag {item}: unknown source {key!r}; the sources of "
+                               f"this command: {', '.join(c.name for c in sources)}")
+            name = names[key]
+            if name in one:
+                raise CLIError(f"--intrinsic-lag: source {name} given twice ({one[name]:g} "
+                               f"and {text})")
+            one[name] = _tau(item, text)
+        else:
+            if every is not None:
+                raise CLIError(f"--intrinsic-lag: two values for every source ({every:g} and "
+                               f"{item}); use SOURCE=TAU for one source")
+            every = _tau(item, item)
+    return {c.name: one.get(c.name, every if every is not None else 0.0) for c in sources}
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the event lists."""
     from bayeslag.events import write_events
@@ -57,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
     source = load_source(args.source)
     card = card_for_order(args.model, args.order)
+    tau = intrinsic_lags(args.intrinsic_lag, [source])[source.name]
     if not 1 <= args.realizations <= MAX_REALIZATIONS:
         raise CLIError(f"--realizations must be in [1, {MAX_REALIZATIONS}], got "
                        f"{args.realizations}")
@@ -80,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(targets, args.overwrite, "--out")
     batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
                      num_realizations=args.realizations, mode=args.mode,
-                     params=params(args.param) or None)
+                     params=params(args.param) or None, intrinsic_lag=tau)
     written = []
     if len(targets) > 1:
         for i, target in enumerate(targets):
@@ -93,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
                "mode": args.mode, "seed": args.seed,
                "num_events": [int(c) for c in batch.counts],
                "files": [str(w) for w in written]}
+    if args.intrinsic_lag:  # only when asked for: the output of older commands is unchanged
+        summary["intrinsic_lag"] = tau
     if args.json:
         print_json(summary)
     else:

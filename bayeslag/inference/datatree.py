@@ -44,6 +44,7 @@ def build_datatree(model: LagModel, data: ModelData, samples: dict, stats: dict,
     names = model.source_names
     dims, coords = model.dims()
     posterior = {k: np.asarray(v) for k, v in samples.items()}
+    posterior.update(model.derived_draws(posterior))  # τ_S of the intrinsic-lag models
 
     n_steps = stats["num_steps"].astype(np.int64)
     tree_depth = np.floor(np.log2(np.maximum(n_steps, 1))).astype(np.int64) + 1

@@ -42,18 +42,37 @@ card parameters (``eta1``, ``eta2``, ``eta3``, ``D_s``, ``C_v``, ...)
     shared by all sources, as λ is.
 ``SOURCE.FIELD`` (e.g. ``grb090510_lat.spectrum.index``)
     Per-source nuisance parameters, see :func:`nuisance_fields`.
+``tau.SOURCE``, ``lag_mu.SOURCE``, ``tau_mean.CLASS``, ``tau_scale.CLASS``, ``tau_raw.SOURCE``
+    Source-intrinsic lags (``[intrinsic]`` of the prior file, ``--intrinsic``): the observed
+    intrinsic delay (1+z) τ_S ((E(1+z))^I − (E_ref(1+z))^I) equals the propagation delay of
+    μ_int = 2(1+z)^(I+1) τ_S/(I+1), so source S's likelihood is L_S(λκ_S + μ_int,S).
+    ``per-source``: τ_S with its own prior; ``hierarchical``: τ_S ~ N(mean_c, scale_c) for the
+    source's class c, hyperpriors on mean_c and scale_c. In the default ``aligned`` coordinates
+    NUTS samples each source's total lag ``lag_mu.SOURCE`` = λκ_S + μ_int,S (pinned by its
+    data) from its conditional prior given λ (and the class hyperparameters) and ``tau.SOURCE``
+    is derived; ``non-centred`` samples ``tau_raw.SOURCE`` = ε_S with τ_S = mean_c + scale_c ε_S
+    (hierarchical) or ``tau.SOURCE`` directly (per-source).
+``SOURCE.template.length_scale``, ``.amplitude``, ``.log_heights_raw``
+    A flexible emission profile (``[template.SOURCE] kind = "flexible"``,
+    :mod:`bayeslag.numpyro_models.templates`).
 """
 
 from bayeslag.numpyro_models.data import ModelData
-from bayeslag.numpyro_models.fields import default_lambda_prior, nuisance_fields
+from bayeslag.numpyro_models.fields import (
+    default_intrinsic_scale,
+    default_lambda_prior,
+    nuisance_fields,
+)
 from bayeslag.numpyro_models.grid_functions import lambda_fgh_function, lambda_grid_function
-from bayeslag.numpyro_models.model import LagModel, build_model, model_data
+from bayeslag.numpyro_models.model import LagModel, build_model, interpolated_data, model_data
 
 __all__ = [
     "LagModel",
     "ModelData",
     "build_model",
+    "default_intrinsic_scale",
     "default_lambda_prior",
+    "interpolated_data",
     "lambda_fgh_function",
     "lambda_grid_function",
     "model_data",

@@ -20,8 +20,13 @@ class ModelData(NamedTuple):
         κ_* offset of each source: κ_*(z_S; θ) = offset_S + basis_S @ θ.
     kappa_basis : array (S, P)
         κ_* basis of each source for the card's P parameters.
+    interpolants : tuple or None
+        Per source a :class:`~bayeslag.numpyro_models.interpolant.MuInterpolant` of L_S(μ)
+        (or None: exact), from :func:`~bayeslag.numpyro_models.interpolated_data`; None for
+        the exact likelihood everywhere.
     """
 
     events: tuple[EventData, ...]
     kappa_offset: Any
     kappa_basis: Any
+    interpolants: Any = None

@@ -12,7 +12,7 @@ import numpy as np
 
 from bayeslag.cards import DispersionCard
 from bayeslag.likelihood import mu_range
-from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, kappa_basis
+from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, intrinsic_mu, kappa_basis
 from bayeslag.priors import Prior, PriorError
 from bayeslag.sources import (
     AsymmetricGaussianPulses,
@@ -24,7 +24,8 @@ from bayeslag.sources import (
     load_source,
 )
 
-__all__ = ["Field", "apply_field", "check_support", "default_lambda_prior", "nuisance_fields"]
+__all__ = ["Field", "apply_field", "check_support", "default_intrinsic_scale",
+           "default_lambda_prior", "nuisance_fields"]
 
 
 @dataclass(frozen=True)
@@ -145,3 +146,17 @@ def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
     w = float(f"{min(widths):.3g}")
     return Prior("uniform", {"low": -w, "high": w}, origin="default",
                  key="lambda")
+
+
+def default_intrinsic_scale(source: SourceCard, order: int) -> float:
+    """The scale of the default intrinsic-lag priors of a source [s TeV^-I, source frame].
+
+    The τ_S whose lag moves the source's highest-energy photons by one window length (as the
+    default λ prior is built from the lag that does so): ``mu_range / intrinsic_mu(1, z)``,
+    rounded to 3 significant digits. Per-source default: τ_S ~ normal(0, this); hierarchical
+    default for a class c: mean_c ~ normal(0, T_c), scale_c ~ lognormal(log(T_c/2), 0.5), T_c the
+    smallest
+    of these over the class's sources.
+    """
+    value = mu_range(source, order) / float(intrinsic_mu(1.0, source.redshift, order))
+    return float(f"{value:.3g}")

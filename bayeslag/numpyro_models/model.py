@@ -26,17 +26,30 @@ from bayeslag.numpyro_models.data import ModelData
 from bayeslag.numpyro_models.fields import (
     apply_field,
     check_support,
+    default_intrinsic_scale,
     default_lambda_prior,
     nuisance_fields,
 )
 from bayeslag.numpyro_models.grid_functions import lambda_grid_function
+from bayeslag.numpyro_models.interpolant import (
+    DEFAULT_TOL,
+    build_interpolant,
+    interpolant_value,
+)
+from bayeslag.numpyro_models.templates import (
+    flexible_basis,
+    flexible_heights,
+    flexible_hyperpriors,
+    sampled_template_priors,
+)
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     Cosmology,
     hubble_rate,
+    intrinsic_mu,
     kappa_basis,
 )
-from bayeslag.priors import Prior, PriorConfig, PriorError
+from bayeslag.priors import Prior, PriorConfig, PriorError, TemplateConfig
 from bayeslag.sources import (
     SourceCard,
     SourceModel,
@@ -50,7 +63,7 @@ from bayeslag.sources import (
 # package loads it for real before anything below imports a submodule.
 numpyro.__version__  # noqa: B018
 
-__all__ = ["LagModel", "build_model", "model_data"]
+__all__ = ["LagModel", "build_model", "interpolated_data", "model_data"]
 
 _LN10 = math.log(10.0)
 _TEV_PER_GEV = 1e-3
@@ -61,7 +74,8 @@ _POINTWISE_CHUNK_ELEMENTS = 1 << 22
 @dataclass(frozen=True)
 class _Site:
     name: str
-    role: str  # "lambda", "log10_Lambda", "parameter", "nuisance"
+    role: str  # "lambda", "log10_Lambda", "parameter", "nuisance", "tau", "tau_raw",
+    #            "tau_mean", "tau_scale", "template_hyper", "template_raw"
     prior: Prior
     size: int | None = None
     source: int = -1
@@ -74,6 +88,10 @@ class _Site:
             lo = math.log10(self.prior.params["Lambda_min_GeV"])
             hi = math.log10(self.prior.params["Lambda_max_GeV"])
             return dist.Uniform(lo, hi)
+        if self.role == "lag_mu":
+            # only the support, shape and initial point come from here: the model samples the
+            # site from its conditional prior given λ and the hyperparameters
+            return dist.Normal(0.0, 1.0)
         return self.prior.numpyro(self.size)
 
 
@@ -121,7 +139,26 @@ class LagModel:
             card, self.sources, cosmo)
         self.priors = PriorConfig(lam=lam_prior, parameters=dict(priors.parameters),
                                   nuisance={k: dict(v) for k, v in priors.nuisance.items()},
-                                  path=priors.path)
+                                  path=priors.path, intrinsic=priors.intrinsic,
+                                  templates=dict(priors.templates))
+        origin = priors.path or "<priors>"
+        for sname, tconf in self.priors.templates.items():
+            if sname not in names:
+                raise PriorError(origin, f"template.{sname}",
+                                 f"source '{sname}' is not part of this fit; its sources are: "
+                                 f"{', '.join(names)}")
+            if tconf.kind == "sampled":  # defaults for the fields the file does not give
+                given = self.priors.nuisance.get(sname, {})
+                defaults = sampled_template_priors(self.sources[names.index(sname)], origin)
+                self.priors.nuisance[sname] = {**defaults, **given}
+            elif tconf.kind == "flexible":
+                clash = [f for f in self.priors.nuisance.get(sname, {})
+                         if f.startswith("template.")]
+                if clash:
+                    raise PriorError(origin, f"nuisance.{sname}.{clash[0]}",
+                                     f"source '{sname}' has a flexible template "
+                                     f"([template.{sname}]): its card's template fields "
+                                     "cannot be sampled as well")
         self._card_models = tuple(s.model() for s in self.sources)
         self.trace_count = 0
         self._pointwise_cache: dict[Any, Any] = {}
@@ -174,6 +211,89 @@ class LagModel:
                 else:
                     sites.append(_Site(f"{sname}.{fname}", "nuisance", prior, spec.size, i,
                                        fname))
+        # flexible emission profiles, per source
+        self._flexible: list[tuple[np.ndarray, float] | None] = [None for _ in self.sources]
+        for i, src in enumerate(self.sources):
+            tconf = self.priors.templates.get(src.name, TemplateConfig())
+            if tconf.kind != "flexible":
+                continue
+            centres, width = flexible_basis(src, tconf.num_basis)
+            self._flexible[i] = (centres, width)
+            hyper = flexible_hyperpriors(src, tconf, origin)
+            for hname in ("length_scale", "amplitude"):
+                sites.append(_Site(f"{src.name}.template.{hname}", "template_hyper",
+                                   hyper[hname], None, i, hname))
+            sites.append(_Site(f"{src.name}.template.log_heights_raw", "template_raw",
+                               Prior("normal", {"loc": 0.0, "scale": 1.0}, origin="default",
+                                     key=f"template.{src.name}"), tconf.num_basis, i,
+                               "log_heights_raw"))
+
+        # source-intrinsic lags (PHYSICS.md): τ_S per source, or τ_S = mean_c + scale_c · ε_S
+        self.intrinsic = self.priors.intrinsic
+        self._tau_scales = tuple(default_intrinsic_scale(s, self.order) for s in self.sources)
+        self.source_classes: tuple[str, ...] = ()
+        if self.intrinsic.mode != "none":
+            unknown = [n for n in (*self.intrinsic.tau, *self.intrinsic.classes)
+                       if n not in names]
+            if unknown:
+                raise PriorError(origin, f"intrinsic.{unknown[0]}",
+                                 f"source '{unknown[0]}' is not part of this fit; its sources "
+                                 f"are: {', '.join(names)}")
+        # aligned coordinates need a normal τ prior (the population is normal by definition)
+        # and a λ prior that is not the sign-marginalised one (its λ has no single sign)
+        tau_priors = [self.intrinsic.tau.get(src.name) or Prior(
+            "normal", {"loc": 0.0, "scale": self._tau_scales[i]}, origin="default",
+            key=f"intrinsic.tau.{src.name}") for i, src in enumerate(self.sources)]
+        self.aligned = (self.intrinsic.mode != "none"
+                        and self.intrinsic.parameterisation == "aligned"
+                        and lam_prior.kind != "loguniform_scale"
+                        and (self.intrinsic.mode == "hierarchical"
+                             or all(p.kind == "normal" for p in tau_priors)))
+        self._tau_priors = tuple(tau_priors)
+        self._tau_factor = tuple(float(intrinsic_mu(1.0, s.redshift, self.order))
+                                 for s in self.sources)
+        if self.intrinsic.mode == "per-source":
+            for i, src in enumerate(self.sources):
+                if self.aligned:
+                    sites.append(_Site(f"lag_mu.{src.name}", "lag_mu", tau_priors[i], None, i))
+                else:
+                    sites.append(_Site(f"tau.{src.name}", "tau", tau_priors[i], None, i))
+        elif self.intrinsic.mode == "hierarchical":
+            classes = []
+            for src in self.sources:
+                cls = self.intrinsic.classes.get(src.name) or src.source_class
+                if not cls:
+                    raise PriorError(origin, f"intrinsic.classes.{src.name}",
+                                     f"source '{src.name}' has no class for the hierarchical "
+                                     "intrinsic-lag model: give `class` in its card or "
+                                     f"[intrinsic.classes] {src.name} = \"grb\" (or "
+                                     "\"agn_flare\", \"pulsar\")")
+                classes.append(cls)
+            self.source_classes = tuple(classes)
+            for cls in dict.fromkeys(classes):
+                scale = min(t for t, c in zip(self._tau_scales, classes, strict=True) if c == cls)
+                given = self.intrinsic.population.get(cls, {})
+                mean = given.get("mean") or Prior("normal", {"loc": 0.0, "scale": scale},
+                                                  origin="default",
+                                                  key=f"intrinsic.population.{cls}.mean")
+                # boundary-avoiding (Chung et al. 2013): with two or three sources per class
+                # a half-normal scale puts mass at 0, where the posterior is a funnel in
+                # (λ, scale) that NUTS cannot enter without divergences (README)
+                spread = given.get("scale") or Prior(
+                    "lognormal", {"loc": math.log(0.5 * scale), "scale": 0.5},
+                    origin="default", key=f"intrinsic.population.{cls}.scale")
+                sites.append(_Site(f"tau_mean.{cls}", "tau_mean", mean, None, -1, cls))
+                sites.append(_Site(f"tau_scale.{cls}", "tau_scale", spread, None, -1, cls))
+            for i, src in enumerate(self.sources):
+                if self.aligned:
+                    sites.append(_Site(f"lag_mu.{src.name}", "lag_mu", Prior(
+                        "normal", {"loc": 0.0, "scale": self._tau_scales[i]},
+                        origin="default", key=f"intrinsic.{src.name}"), None, i, classes[i]))
+                else:
+                    sites.append(_Site(f"tau_raw.{src.name}", "tau_raw", Prior(
+                        "normal", {"loc": 0.0, "scale": 1.0}, origin="default",
+                        key=f"intrinsic.{src.name}"), None, i, classes[i]))
+
         self.sites = tuple(sites)
         if not self.sites:
             raise ValueError("nothing to sample: λ is fixed and no card or nuisance parameter "
@@ -181,6 +301,8 @@ class LagModel:
         self._sampled_nuisance = tuple(
             tuple(s for s in self.sites if s.role == "nuisance" and s.source == i)
             for i in range(len(self.sources)))
+        self._exact = tuple(bool(self._sampled_nuisance[i]) or self._flexible[i] is not None
+                            for i in range(len(self.sources)))
         self._fraction_check = tuple(
             any(s.field.endswith(".fraction") for s in self._sampled_nuisance[i])
             and len(self.sources[i].backgrounds) > 1 for i in range(len(self.sources)))
@@ -238,7 +360,10 @@ class LagModel:
             if s.size is None:
                 continue
             src = self.sources[s.source].name
-            if s.field == "template.amplitudes":
+            if s.role == "template_raw":
+                dim = f"{src}.basis"
+                coords[dim] = np.arange(1, s.size + 1)
+            elif s.field == "template.amplitudes":
                 dim = f"{src}.pulse_2_to_K"
                 coords[dim] = np.arange(2, s.size + 2)
             else:
@@ -264,6 +389,12 @@ class LagModel:
                                                       for k, v in f.items()}
                                for i, f in enumerate(self._nuisance_fixed) if f},
             "H0": self.cosmo.H0, "Om0": self.cosmo.Om0,
+            "intrinsic": {"mode": self.intrinsic.mode,
+                          "classes": dict(zip(self.source_names, self.source_classes,
+                                              strict=True)) if self.source_classes else {},
+                          "order": self.order},
+            "templates": {self.sources[i].name: "flexible" for i in range(len(self.sources))
+                          if self._flexible[i] is not None},
         }
 
     # ------------------------------------------------------------------------------------
@@ -295,6 +426,12 @@ class LagModel:
         model = self.sources[i].model()
         for fname, value in self._nuisance_fixed[i].items():
             model = apply_field(model, self.sources[i], fname, value)
+        if self._flexible[i] is not None:
+            from bayeslag.sources import GaussianPulses
+
+            centres, width = self._flexible[i]
+            model = model._replace(template=GaussianPulses(
+                jnp.asarray(centres), jnp.full(centres.shape, width), jnp.ones(centres.shape)))
         return model
 
     def lam_abs_from_log10_scale(self, log10_scale: jax.Array) -> jax.Array:
@@ -327,25 +464,176 @@ class LagModel:
         return data.kappa_offset + data.kappa_basis @ self.theta(values)
 
     def source_models(self, values: Mapping[str, Any]) -> tuple[SourceModel, ...]:
-        """Each source's SourceModel with its sampled nuisance fields put in."""
+        """Each source's SourceModel with its sampled nuisance fields (and profile) put in."""
         out = []
         for i, model in enumerate(self._card_models):
             for site in self._sampled_nuisance[i]:
                 model = apply_field(model, self.sources[i], site.field, values[site.name])
+            if self._flexible[i] is not None and values:
+                name = self.sources[i].name
+                heights = flexible_heights(self._flexible[i][0],
+                                           values[f"{name}.template.length_scale"],
+                                           values[f"{name}.template.amplitude"],
+                                           values[f"{name}.template.log_heights_raw"])
+                model = model._replace(template=model.template._replace(amplitudes=heights))
             out.append(model)
         return tuple(out)
 
+    # -- source-intrinsic lags -------------------------------------------------------------
+
+    @property
+    def has_intrinsic(self) -> bool:
+        """True when source-intrinsic lags τ_S are sampled (``per-source`` or ``hierarchical``)."""
+        return self.intrinsic.mode != "none"
+
+    @property
+    def tau_names(self) -> tuple[str, ...]:
+        """Names ``tau.SOURCE`` of the intrinsic lags (sampled or derived), in source order."""
+        return tuple(f"tau.{n}" for n in self.source_names) if self.has_intrinsic else ()
+
+    def taus(self, values: Mapping[str, Any], kappas: Any = None) -> jax.Array:
+        """τ_S [s TeV^-I] of each source (S,) from site values (zeros without intrinsic lags).
+
+        Aligned coordinates: τ_S = (μ_S − λκ_S) / f_S with f_S = :func:`intrinsic_mu` (1, z_S)
+        (``kappas``: κ_S, default the card values); non-centred hierarchical:
+        τ_S = mean_c + scale_c · ε_S, c the class of source S.
+        """
+        if self.aligned and all(f"lag_mu.{n}" in values for n in self.source_names):
+            if kappas is None:
+                kappas = self.kappas(values, self.data_kappas())
+            lam = self.lam_value(values)
+            return jnp.stack([(values[f"lag_mu.{n}"] - lam * kappas[i]) / self._tau_factor[i]
+                              for i, n in enumerate(self.source_names)])
+        if self.intrinsic.mode == "per-source":
+            return jnp.stack([jnp.asarray(values[f"tau.{n}"], dtype=jnp.float64)
+                              for n in self.source_names])
+        if self.intrinsic.mode == "hierarchical":
+            if all(f"tau.{n}" in values for n in self.source_names):
+                return jnp.stack([jnp.asarray(values[f"tau.{n}"], dtype=jnp.float64)
+                                  for n in self.source_names])
+            return jnp.stack([values[f"tau_mean.{c}"] + values[f"tau_scale.{c}"]
+                              * values[f"tau_raw.{n}"]
+                              for n, c in zip(self.source_names, self.source_classes,
+                                              strict=True)])
+        return jnp.zeros(len(self.sources))
+
+    def intrinsic_mus(self, values: Mapping[str, Any], kappas: Any = None) -> jax.Array:
+        """The intrinsic lag of each source as a propagation μ [s TeV^-I] (S,).
+
+        :func:`bayeslag.physics.intrinsic_mu`: 2 (1+z)^(I+1) τ_S / (I+1), so the total lag of
+        source S is that of μ_S = λκ_S + this.
+        """
+        if not self.has_intrinsic:
+            return jnp.zeros(len(self.sources))
+        if self.aligned and all(f"lag_mu.{n}" in values for n in self.source_names):
+            if kappas is None:
+                kappas = self.kappas(values, self.data_kappas())
+            lam = self.lam_value(values)
+            return jnp.stack([values[f"lag_mu.{n}"] - lam * kappas[i]
+                              for i, n in enumerate(self.source_names)])
+        z = jnp.asarray([s.redshift for s in self.sources], dtype=jnp.float64)
+        return intrinsic_mu(self.taus(values), z, self.order)
+
+    def derived_draws(self, samples: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """Draws of the derived intrinsic lags ``tau.SOURCE`` (aligned or non-centred sites).
+
+        ``samples`` holds site draws with any leading shape; nothing for other models.
+        """
+        if self.aligned:
+            lam = np.asarray(self.lam_value(samples))
+            if "kappa_star" in samples:
+                kappas = np.moveaxis(np.asarray(samples["kappa_star"]), -1, 0)
+            else:
+                kappas = np.asarray(self.kappas({}, self.data_kappas()))
+            return {f"tau.{n}": (np.asarray(samples[f"lag_mu.{n}"]) - lam * kappas[i])
+                    / self._tau_factor[i] for i, n in enumerate(self.source_names)}
+        if self.intrinsic.mode != "hierarchical" or not self.source_names:
+            return {}
+        out = {}
+        for n, c in zip(self.source_names, self.source_classes, strict=True):
+            out[f"tau.{n}"] = (np.asarray(samples[f"tau_mean.{c}"])
+                               + np.asarray(samples[f"tau_scale.{c}"])
+                               * np.asarray(samples[f"tau_raw.{n}"]))
+        return out
+
     def log_likelihood(self, lam: jax.Array, kappas: jax.Array,
-                       models: Sequence[SourceModel], data: ModelData) -> jax.Array:
-        """Σ_S log L_S = −½ Σ_S L_S(λ κ_S) (paper eq. realistic_pdf; sources combine by sum)."""
+                       models: Sequence[SourceModel], data: ModelData,
+                       shifts: jax.Array | None = None) -> jax.Array:
+        """Σ_S log L_S = −½ Σ_S L_S(λ κ_S + μ_int,S) (paper eq. realistic_pdf; sum over sources).
+
+        ``shifts`` are the intrinsic lags as μ (:meth:`intrinsic_mus`; zero when omitted).
+        Sources whose profile and spectra are fixed use the interpolant of L_S(μ) when ``data``
+        carries one (:func:`interpolated_data`), else the exact profile function.
+        """
         total = jnp.asarray(0.0)
+        interps = data.interpolants
         for i, (events, model) in enumerate(zip(data.events, models, strict=True)):
             mu = lam * kappas[i]
-            if self._sampled_nuisance[i]:
+            if shifts is not None:
+                mu = mu + shifts[i]
+            if self._exact[i]:
                 total = total + neg2_log_likelihood_mu(mu, events, model, self.order)
+            elif interps is not None and interps[i] is not None:
+                total = total + interpolant_value(interps[i], mu)
             else:
                 total = total + profile_function(events, model, self.order)(mu)
         return -0.5 * total
+
+    def mu_ranges(self, coverage: float = 1e-7) -> list[tuple[float, float]]:
+        """The range of μ_S = λκ_S + μ_int,S [s TeV^-I] each source's likelihood must cover.
+
+        From the priors: λ over its support (a normal prior: the 1e-7 and 1 − 1e-7 quantiles),
+        κ_S at the card values, τ_S over its prior's central 1 − 2·``coverage`` mass (the
+        hierarchical τ_S = mean + scale · ε with each factor over that range). For
+        :func:`interpolated_data`; refused when card parameters are sampled (κ_S varies).
+        """
+        if self.parameter_sites:
+            raise ValueError("the μ interpolant needs fixed card parameters (κ_S fixed); "
+                             "use the exact likelihood")
+
+        def span(prior: Prior) -> tuple[float, float]:
+            if prior.is_fixed:
+                v = float(prior.params["value"])
+                return v, v
+            lo, hi = prior.support()
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                d = prior.scipy()
+                lo = max(lo, float(d.ppf(coverage)))
+                hi = min(hi, float(d.ppf(1.0 - coverage)))
+            return lo, hi
+
+        if self.sign_marginalised:
+            lo_gev = self.lambda_prior.params["Lambda_min_GeV"]
+            top = float(self.lam_abs_from_log10_scale(jnp.float64(math.log10(lo_gev))))
+            lam_lo, lam_hi = -top, top
+        else:
+            lam_lo, lam_hi = span(self.lambda_prior)
+        kappas = np.asarray(self.kappas({}, self.data_kappas()))
+        z = np.asarray([s.redshift for s in self.sources])
+        factor = np.asarray(intrinsic_mu(1.0, z, self.order))
+        eps = float(abs(np.asarray(jax.scipy.special.ndtri(coverage))))
+        out = []
+        for i in range(len(self.sources)):
+            a, b = sorted((lam_lo * kappas[i], lam_hi * kappas[i]))
+            if self.intrinsic.mode == "per-source":
+                t_lo, t_hi = span(self._tau_priors[i])
+            elif self.intrinsic.mode == "hierarchical":
+                cls = self.source_classes[i]
+                m_lo, m_hi = span(next(s.prior for s in self.sites if s.name ==
+                                       f"tau_mean.{cls}"))
+                _, s_hi = span(next(s.prior for s in self.sites if s.name ==
+                                    f"tau_scale.{cls}"))
+                t_lo, t_hi = m_lo - eps * s_hi, m_hi + eps * s_hi
+            else:
+                t_lo = t_hi = 0.0
+            out.append((a + factor[i] * t_lo, b + factor[i] * t_hi))
+        return out
+
+    def data_kappas(self) -> ModelData:
+        """A ModelData without events holding only κ_* of the sources (for :meth:`kappas`)."""
+        z = jnp.asarray([s.redshift for s in self.sources], dtype=jnp.float64)
+        offset, basis = kappa_basis(z, self.card, self.cosmo)
+        return ModelData((), offset, basis)
 
     def _fraction_penalty(self, models: Sequence[SourceModel]) -> jax.Array:
         penalty = jnp.asarray(0.0)
@@ -376,23 +664,44 @@ class LagModel:
 
         if _is_traced(data):
             self.trace_count += 1
-        values = {s.name: numpyro.sample(s.name, s.distribution()) for s in self.sites}
+        import numpyro.distributions as dist
+
+        values: dict[str, Any] = {}
+        kappas = None
+        for s in self.sites:
+            if s.role != "lag_mu":
+                values[s.name] = numpyro.sample(s.name, s.distribution())
+                continue
+            # aligned coordinates: the total lag μ_S = λκ_S + f_S τ_S, τ_S ~ its prior (or the
+            # class population N(mean_c, scale_c)), so μ_S | λ ~ N(λκ_S + f_S loc, f_S scale)
+            if kappas is None:
+                kappas = self.kappas(values, data)
+            f = self._tau_factor[s.source]
+            base = self.lam_value(values) * kappas[s.source]
+            if self.intrinsic.mode == "hierarchical":
+                loc, scale = values[f"tau_mean.{s.field}"], values[f"tau_scale.{s.field}"]
+            else:
+                loc, scale = s.prior.params["loc"], s.prior.params["scale"]
+            values[s.name] = numpyro.sample(s.name, dist.Normal(base + f * loc, f * scale))
         kappas = self.kappas(values, data)
         if self.parameter_sites:
             numpyro.deterministic("kappa_star", kappas)
         models = self.source_models(values)
+        shifts = self.intrinsic_mus(values, kappas) if self.has_intrinsic else None
         if any(self._fraction_check):
             numpyro.factor("fraction_constraint", self._fraction_penalty(models))
         if self.sign_marginalised:
             lam_abs = self.lam_abs_from_log10_scale(values["log10_Lambda_GeV"])
             numpyro.deterministic("lam_abs", lam_abs)
-            both = jax.vmap(lambda lam: self.log_likelihood(lam, kappas, models, data))(
+            both = jax.vmap(lambda lam: self.log_likelihood(lam, kappas, models, data,
+                                                            shifts))(
                 jnp.stack([lam_abs, -lam_abs]))
             numpyro.deterministic("sign_log_odds", both[0] - both[1])
             numpyro.factor("log_likelihood", jax.nn.logsumexp(both) - math.log(2.0))
         else:
             lam = self.lam_value(values)
-            numpyro.factor("log_likelihood", self.log_likelihood(lam, kappas, models, data))
+            numpyro.factor("log_likelihood", self.log_likelihood(lam, kappas, models, data,
+                                                                 shifts))
 
     # ------------------------------------------------------------------------------------
     # after sampling
@@ -446,9 +755,11 @@ class LagModel:
         lam = self.lam_value(values)
         kappas = self.kappas(values, data)
         models = self.source_models(values)
+        shifts = self.intrinsic_mus(values, kappas)
         out = []
         for i, (events, model) in enumerate(zip(data.events, models, strict=True)):
-            logp = per_event_log_density(lam, events, model, kappas[i], self.order)
+            mu = lam * kappas[i] + shifts[i]
+            logp = per_event_log_density(mu, events, model, jnp.float64(1.0), self.order)
             out.append(jnp.sum(logp) if per == "source" else logp)
         return out
 
@@ -465,7 +776,8 @@ class LagModel:
             ``"event"``: arrays (M, N_S) over the unmasked events of each source;
             ``"source"``: arrays (M,) with each source's total log-likelihood.
         """
-        names = [s.name for s in self.sites] + (["lam"] if "lam" in samples else [])
+        names = [s.name for s in self.sites] + (["lam"] if "lam" in samples else []) + [
+            n for n in self.tau_names if n in samples]
         names = list(dict.fromkeys(n for n in names if n in samples))
         flat = {n: jnp.asarray(samples[n]) for n in names}
         num = int(next(iter(flat.values())).shape[0])
@@ -525,6 +837,58 @@ def build_model(dispersion_card: DispersionCard | str | Path,
 
 
 _MODELS: dict[Any, LagModel] = {}
+
+
+def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_TOL
+                      ) -> tuple[ModelData, list[dict[str, Any] | None]]:
+    """The model's data with an interpolant of L_S(μ) for every source whose likelihood allows.
+
+    A source qualifies when nothing of it is sampled but lags (no nuisance field, no flexible
+    profile): its likelihood depends on λ and τ_S only through μ_S = λκ_S + μ_int,S, tabulated
+    on :meth:`LagModel.mu_ranges` to ``tol`` in −2 ln L near the minimum
+    (:mod:`bayeslag.numpyro_models.interpolant`). The node arrays are padded to a power of two
+    (beyond the range, on the interpolant's wall) so that data sets of the same event shapes
+    mostly share one compiled sampler.
+
+    Returns
+    -------
+    data : ModelData
+        With ``interpolants`` set (None for the sources that stay exact).
+    info : list
+        Per source the interpolant's ``info`` dict (nodes, largest midpoint error) or None.
+    """
+    ranges = model.mu_ranges()
+    out, infos = [], []
+    models = model.source_models({})
+    for i, events in enumerate(data.events):
+        if model._exact[i]:
+            out.append(None)
+            infos.append(None)
+            continue
+        lo, hi = ranges[i]
+        if hi - lo <= 0:
+            pad = max(abs(lo), 1.0) * 1e-6
+            lo, hi = lo - pad, hi + pad
+        interp, info = build_interpolant(events, models[i], model.order, lo, hi, tol=tol)
+        out.append(_padded(interp))
+        infos.append(info)
+    return data._replace(interpolants=tuple(out)), infos
+
+
+def _padded(interp: Any) -> Any:
+    x = np.asarray(interp.nodes)
+    y = np.asarray(interp.values)
+    d = np.asarray(interp.slopes)
+    size = 1 << math.ceil(math.log2(x.size))
+    extra = size - x.size
+    if extra:
+        step = (x[-1] - x[0]) / (x.size - 1)
+        xs = x[-1] + step * np.arange(1, extra + 1)
+        ys = np.asarray(interpolant_value(interp, jnp.asarray(xs)))
+        ds = np.asarray(jax.vmap(jax.grad(lambda m: interpolant_value(interp, m)))(
+            jnp.asarray(xs)))
+        x, y, d = np.concatenate([x, xs]), np.concatenate([y, ys]), np.concatenate([d, ds])
+    return type(interp)(jnp.asarray(x), jnp.asarray(y), jnp.asarray(d))
 
 
 def model_data(model: LagModel, events: Sequence[EventData] | EventData) -> ModelData:

@@ -133,7 +133,10 @@ _CUTOFF_MIN = 0.1  # e_cut >= _CUTOFF_MIN × e_min
 CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
              "note", "references", "aliases", "window", "signal", "backgrounds",
-             "provenance"}
+             "provenance", "class"}
+#: Source classes a card's ``class`` may name (the populations of the hierarchical
+#: intrinsic-lag model; same list as :data:`bayeslag.priors.SOURCE_CLASSES`).
+SOURCE_CLASSES = ("agn_flare", "grb", "pulsar")
 _TOP_REQUIRED = {"name", "redshift", "num_events", "window", "signal"}
 _WINDOW_KEYS = {"t_min", "t_max", "e_min", "e_max"}
 _SIGNAL_KEYS = {"template", "spectrum"}
@@ -430,6 +433,10 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     aliases = data.get("aliases", [])
     if not isinstance(aliases, list) or not all(isinstance(a, str) for a in aliases):
         raise CardError(path, "aliases", "expected a list of strings")
+    source_class = data.get("class", "")
+    if source_class != "" and source_class not in SOURCE_CLASSES:
+        raise CardError(path, "class", f"expected one of {', '.join(SOURCE_CLASSES)}, got "
+                        f"{source_class!r}")
     return SourceCard(
         name=name,
         title=get_str(path, data, "title", default=name),
@@ -447,6 +454,7 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
         path=str(path),
         aliases=tuple(aliases),
         provenance=_parse_provenance(path, data),
+        source_class=source_class,
     )
 
 

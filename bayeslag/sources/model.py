@@ -121,6 +121,9 @@ class SourceCard:
         fitted values with uncertainties) as canonical JSON text (sorted keys, so equal tables
         give equal cards); ``""`` when the card has none. Never evaluated; read it with
         :attr:`provenance_table`.
+    source_class : str
+        The card's ``class`` (``agn_flare``, ``grb``, ``pulsar``; ``""`` when not given): the
+        population of the hierarchical intrinsic-lag model.
     """
 
     name: str
@@ -142,6 +145,7 @@ class SourceCard:
     path: str = ""
     aliases: tuple[str, ...] = ()
     provenance: str = ""
+    source_class: str = ""
 
     @property
     def provenance_table(self) -> dict[str, Any]:

@@ -22,8 +22,9 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
                 seed: int = 0, num_warmup: int = 1000, num_samples: int = 1000,
                 num_chains: int = 4, num_live: int = 500, per_source: bool = True,
                 progress: bool = False, cosmo: Cosmology = DEFAULT_COSMOLOGY,
-                command: Sequence[str] | None = None,
-                overwrite: bool = False) -> tuple[Comparison, dict[str, Path]]:
+                command: Sequence[str] | None = None, overwrite: bool = False,
+                intrinsic: str | None = None, likelihood: str = "auto"
+                ) -> tuple[Comparison, dict[str, Path]]:
     """Compare cards on one data set and write the report into ``out_dir``.
 
     Parameters
@@ -35,7 +36,7 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
     out_dir : path
         Output folder (:func:`bayeslag.report.write_comparison_report`).
     methods, prior_file, lambda_prior, seed, num_warmup, num_samples, num_chains, num_live,
-    per_source, progress, cosmo
+    per_source, progress, cosmo, intrinsic, likelihood
         As :func:`bayeslag.compare.compare_models`.
     command : sequence of str, optional
         The command line recorded in ``provenance.json``.
@@ -55,6 +56,7 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
              "lambda_prior": lambda_prior, "seed": seed, "num_warmup": num_warmup,
              "num_samples": num_samples, "num_chains": num_chains, "num_live": num_live,
              "per_source": per_source, "H0": cosmo.H0, "Om0": cosmo.Om0,
+             "intrinsic": intrinsic, "likelihood": likelihood,
              "data": data_fingerprint(events_sources),
              "cards": cards_fingerprint(None, [s for _, s in events_sources])}
     final = Path(out_dir)
@@ -63,7 +65,8 @@ def run_compare(events_sources: Sequence[tuple[EventData, SourceCard]], models: 
                                 prior_file=prior_file, lambda_prior=lambda_prior, seed=seed,
                                 num_warmup=num_warmup, num_samples=num_samples,
                                 num_chains=num_chains, num_live=num_live,
-                                per_source=per_source, progress=progress, cosmo=cosmo)
+                                per_source=per_source, progress=progress, cosmo=cosmo,
+                                intrinsic=intrinsic, likelihood=likelihood)
         paths = write_comparison_report(result, out, command=command)
     paths = {k: final / Path(v).relative_to(out) for k, v in paths.items()}
     return result, paths

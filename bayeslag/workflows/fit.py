@@ -23,7 +23,85 @@ from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_l
 from bayeslag.report.dashboard import write_dashboard
 from bayeslag.sources import SourceCard
 
-__all__ = ["cards_fingerprint", "data_fingerprint", "merge_priors", "run_fit"]
+__all__ = ["cards_fingerprint", "data_fingerprint", "intrinsic_summary", "merge_priors",
+           "prepare_data", "run_fit"]
+
+#: NUTS target acceptance of the hierarchical intrinsic-lag model when none is given: its
+#: posterior narrows towards small population scales (measured on the four boosted sources:
+#: 2 divergences in 4 × 1000 draws at 0.9, README "Intrinsic lags")
+HIERARCHICAL_TARGET_ACCEPT = 0.95
+LIKELIHOODS = ("auto", "exact", "interpolated")
+
+
+def prepare_data(lag_model: Any, data: Any, likelihood: str = "auto") -> tuple[Any, Any]:
+    """The model's data with the μ interpolant where ``likelihood`` asks for it.
+
+    ``auto``: the interpolant of L_S(μ) (:func:`bayeslag.numpyro_models.interpolated_data`)
+    for models with intrinsic lags whose card parameters are fixed (sources with sampled
+    nuisance fields or a flexible profile stay exact), the exact likelihood otherwise;
+    ``interpolated`` forces it (an error where it cannot apply); ``exact`` never uses it.
+
+    Returns
+    -------
+    data, info
+        The data to sample and the per-source interpolant info (None when exact).
+    """
+    from bayeslag.numpyro_models import interpolated_data
+
+    if likelihood not in LIKELIHOODS:
+        raise ValueError(f"likelihood must be one of {', '.join(LIKELIHOODS)}, got "
+                         f"{likelihood!r}")
+    use = likelihood == "interpolated" or (
+        likelihood == "auto" and lag_model.has_intrinsic and not lag_model.parameter_sites)
+    if not use:
+        return data, None
+    if lag_model.parameter_sites:
+        raise ValueError("--likelihood interpolated needs the card parameters fixed (the "
+                         "interpolant is of L_S(μ) at fixed κ_S)")
+    return interpolated_data(lag_model, data)
+
+
+def intrinsic_summary(lag_model: Any, tree: Any, interp_info: Any = None) -> dict[str, Any]:
+    """The summary's ``intrinsic`` entry: the mode and, per source, τ_S's mean and 95 % interval.
+
+    ``tau_mean`` and ``tau_ci95`` [s TeV^-I, source frame] are from the posterior draws of
+    ``tau.SOURCE`` (2.5 and 97.5 % quantiles); the class (hierarchical) and the μ
+    interpolant's accuracy are recorded when they apply.
+    """
+    import numpy as np
+
+    out: dict[str, Any] = {"mode": lag_model.intrinsic.mode}
+    if lag_model.has_intrinsic:
+        out["parameterisation"] = "aligned" if lag_model.aligned else "non-centred"
+        out["formula"] = "dt_int(E) = (1+z) tau ((E(1+z))^I - (E_ref(1+z))^I)"
+        out["unit"] = f"s/TeV^{lag_model.order} (source frame)"
+        post = tree["posterior"]
+        sources = {}
+        for i, name in enumerate(lag_model.source_names):
+            draws = np.asarray(post[f"tau.{name}"].values).reshape(-1)
+            entry: dict[str, Any] = {
+                "tau_mean": float(np.mean(draws)),
+                "tau_ci95": [float(q) for q in np.quantile(draws, [0.025, 0.975])]}
+            if lag_model.source_classes:
+                entry["class"] = lag_model.source_classes[i]
+            sources[name] = entry
+        out["sources"] = sources
+        if lag_model.intrinsic.mode == "hierarchical":
+            pop = {}
+            for cls in dict.fromkeys(lag_model.source_classes):
+                pop[cls] = {}
+                for key in ("mean", "scale"):
+                    draws = np.asarray(post[f"tau_{key}.{cls}"].values).reshape(-1)
+                    pop[cls][key] = {"mean": float(np.mean(draws)),
+                                     "ci95": [float(q) for q in
+                                              np.quantile(draws, [0.025, 0.975])]}
+            out["population"] = pop
+    if interp_info is not None:
+        out["likelihood"] = "interpolated"
+        out["interpolant"] = {name: info for name, info in
+                              zip(lag_model.source_names, interp_info, strict=True)
+                              if info is not None}
+    return out
 
 
 def cards_fingerprint(card: DispersionCard | None, sources: Sequence[SourceCard]) -> str:
@@ -60,8 +138,9 @@ def merge_priors(priors: PriorConfig, params: Mapping[str, float] | None) -> Pri
                              f"({merged[name].describe()}) in {priors.path or 'the priors'}; "
                              "give either a prior or a fixed value")
         merged[name] = Prior("fixed", {"value": float(value)}, origin="--param", key=name)
-    return PriorConfig(lam=priors.lam, parameters=merged, nuisance=priors.nuisance,
-                       path=priors.path)
+    from dataclasses import replace
+
+    return replace(priors, parameters=merged)
 
 
 def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
@@ -73,7 +152,9 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             cosmo: Cosmology = DEFAULT_COSMOLOGY, chain_method: str | None = None,
             pointwise: str = "auto", dashboard: bool = True,
             command: Sequence[str] | None = None, overwrite: bool = False,
-            scan_notes: Sequence[str] = ()) -> dict[str, Any]:
+            scan_notes: Sequence[str] = (), intrinsic: str | None = None,
+            likelihood: str = "auto", target_accept_prob: float | None = None
+            ) -> dict[str, Any]:
     """Fit one card to one or several sources with NUTS and write the results.
 
     Writes into ``out_dir``: ``posterior.nc`` (the DataTree, :func:`sample`),
@@ -106,6 +187,13 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
         WARNING notes of the profile scan made before sampling
         (:func:`bayeslag.frequentist.scan_warnings`); recorded as the summary's
         ``profile_warnings`` when there are any (the key is absent otherwise).
+    intrinsic : {"none", "per-source", "hierarchical"}, optional
+        Source-intrinsic lags (overrides the prior file's ``[intrinsic] mode``).
+    likelihood : {"auto", "exact", "interpolated"}
+        The μ interpolant or the exact likelihood (:func:`prepare_data`).
+    target_accept_prob : float, optional
+        NUTS target acceptance (default: the sampler's; :data:`HIERARCHICAL_TARGET_ACCEPT`
+        for the hierarchical model).
 
     Returns
     -------
@@ -116,7 +204,7 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     card = load(model)
     priors = load_priors(prior_file) if prior_file else PriorConfig()
     priors = priors.with_lambda(parse_lambda_prior(lambda_prior) if lambda_prior else None)
-    priors = merge_priors(priors, params)
+    priors = merge_priors(priors, params).with_intrinsic(intrinsic)
     sources = [s for _, s in events_sources]
     if all(name in (params or {}) for name in card.parameters):
         # κ_* is fixed: a card that predicts no lag at a source cannot constrain λ there
@@ -125,13 +213,17 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
                         source=src.name)
     lag_model = build_model(card, sources, priors, cosmo=cosmo)
     data = lag_model.data([d for d, _ in events_sources])
+    if target_accept_prob is None and lag_model.intrinsic.mode == "hierarchical":
+        target_accept_prob = HIERARCHICAL_TARGET_ACCEPT
     config = {"model": card.name, "sources": [s.name for s in sources],
               "prior_file": None if prior_file is None else str(prior_file),
               "lambda_prior": lambda_prior, "params": dict(params or {}),
               "num_warmup": num_warmup, "num_samples": num_samples, "num_chains": num_chains,
               "seed": seed, "H0": cosmo.H0, "Om0": cosmo.Om0, "chain_method": chain_method,
               "pointwise": pointwise, "priors": lag_model.priors.to_dict(),
-              "accept_failed_diagnostics": accept_failed_diagnostics}
+              "accept_failed_diagnostics": accept_failed_diagnostics,
+              "intrinsic": lag_model.intrinsic.mode, "likelihood": likelihood,
+              "target_accept_prob": target_accept_prob}
     record = provenance(list(command) if command is not None else None, config)
     # what makes the results: a rerun of it (even with another --accept-failed-diagnostics,
     # which changes only the exit status) replaces its own folder; anything else is another run
@@ -139,16 +231,18 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
              "data": data_fingerprint(events_sources), "dashboard": dashboard,
              "cards": cards_fingerprint(card, sources)}
     with output_folder(out_dir, kind="fit", config=claim, overwrite=overwrite) as out:
+        data, interp_info = prepare_data(lag_model, data, likelihood)
         tree = sample(lag_model, data, rng_key=seed, num_warmup=num_warmup,
                       num_samples=num_samples, num_chains=num_chains,
                       chain_method=chain_method, progress=progress, pointwise=pointwise,
-                      attrs={"provenance": record})
+                      target_accept_prob=target_accept_prob, attrs={"provenance": record})
         extra: dict[str, Any] = {"seed": seed,
                                  "accepted_failed_diagnostics": bool(accept_failed_diagnostics),
                                  "posterior_file": "posterior.nc"}
         if scan_notes:
             extra["profile_warnings"] = list(scan_notes)
         summary = summarize(tree, extra=extra)
+        summary["intrinsic"] = intrinsic_summary(lag_model, tree, interp_info)
         write_posterior(tree, out / "posterior.nc")
         write_provenance(out / "provenance.json", record=record)
         if dashboard:

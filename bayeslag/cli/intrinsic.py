@@ -1,0 +1,56 @@
+"""``bayeslag intrinsic``: the intrinsic-lag study of results/intrinsic/ (simulated sources)."""
+
+from __future__ import annotations
+
+import argparse
+
+from bayeslag.cli._common import CLIError, csv_list, print_json, seed, set_host_devices
+
+__all__ = ["register", "run"]
+
+_PARTS = ("degeneracy", "misspecification", "discrimination")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``intrinsic`` sub-command."""
+    p = sub.add_parser("intrinsic", help="what source-intrinsic lags do to a lag analysis: "
+                       "degeneracy, misspecification, discrimination (simulated sources)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--parts", default=",".join(_PARTS),
+                   help=f"comma list of {', '.join(_PARTS)} (all)")
+    p.add_argument("--quick", action="store_true", help="short chains, one realisation")
+    p.add_argument("--seed", type=seed, default=2026)
+    p.add_argument("--realisations", type=int, default=3,
+                   help="JP-injected realisations of the discrimination part (3)")
+    p.add_argument("--lambda0", type=float, default=10.0,
+                   help="JP lag [s/TeV] the intrinsic lags mimic (misspecification; 10)")
+    p.add_argument("--num-chains", type=int, default=4)
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.set_defaults(run_command=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen parts and print their tables."""
+    parts = csv_list(args.parts) or []
+    bad = [p for p in parts if p not in _PARTS]
+    if bad or not parts:
+        raise CLIError(f"--parts: unknown part(s) {', '.join(bad) or '(none)'}; choose from "
+                       f"{', '.join(_PARTS)}")
+    if args.realisations < 1:
+        raise CLIError(f"--realisations must be >= 1, got {args.realisations}")
+    if args.num_chains < 2:
+        raise CLIError(f"--num-chains must be >= 2, got {args.num_chains}")
+    set_host_devices(int(args.num_chains))
+    from bayeslag.workflows.intrinsic import run_intrinsic
+
+    results = run_intrinsic(args.out, parts=parts, quick=args.quick, seed=args.seed,
+                            lambda0=args.lambda0, realisations=args.realisations,
+                            num_chains=args.num_chains, command=getattr(args, "argv", None))
+    if args.json:
+        print_json(results)
+    else:
+        for part, res in results.items():
+            print(f"{part} ({res['wall_s']} s):")
+            for line in res["table"]:
+                print("  " + line)
+    return 0
