@@ -77,7 +77,8 @@ def simulate_events(source: Any, model: Any, lam: float, *, seed: int = 0, **opt
     seed : int
         PRNG seed.
     **options
-        ``boost``, ``num_realizations``, ``mode``, ``params``, ``cosmo``.
+        ``boost``, ``num_realizations``, ``mode``, ``params``, ``cosmo``, ``intrinsic_lag``
+        (τ [s TeV^-I] in the source frame).
 
     Returns
     -------
@@ -124,7 +125,8 @@ def fit(data: Sequence[tuple[Any, Any]], model: Any, *, out_dir: str | Path,
         Folder for ``posterior.nc``, ``summary.json``, ``provenance.json`` and the dashboard.
     on_outside : {"raise", "drop"}
     **options
-        As :func:`bayeslag.workflows.run_fit` (priors, sampler settings, cosmology).
+        As :func:`bayeslag.workflows.run_fit` (priors, sampler settings, cosmology,
+        ``intrinsic="per-source"|"hierarchical"``, ``likelihood``).
 
     Returns
     -------

@@ -556,6 +556,9 @@ def _parse_intrinsic(path: str, raw: Any) -> IntrinsicConfig:
         if prior.kind in _LAMBDA_ONLY or prior.size is not None:
             raise PriorError(path, f"intrinsic.tau.{source}", "expected a scalar prior on τ "
                              "(not loguniform_scale)")
+        if prior.is_fixed:
+            raise PriorError(path, f"intrinsic.tau.{source}", "expected a distribution: a "
+                             "fixed τ is not supported (simulate it, or give a narrow normal)")
         tau[source] = prior
     classes = raw.get("classes", {})
     if not isinstance(classes, dict):
@@ -584,6 +587,9 @@ def _parse_intrinsic(path: str, raw: Any) -> IntrinsicConfig:
         for k, prior in population[cls].items():
             if prior.kind in _LAMBDA_ONLY or prior.size is not None:
                 raise PriorError(path, f"{where}.{k}", "expected a scalar prior")
+            if prior.is_fixed:
+                raise PriorError(path, f"{where}.{k}", "expected a distribution, not a fixed "
+                                 "value")
         scale = population[cls].get("scale")
         if scale is not None and scale.support()[0] < 0:
             raise PriorError(path, f"{where}.scale", f"{scale.describe()} allows negative "
@@ -625,8 +631,9 @@ def _parse_template(path: str, source: str, raw: Any) -> TemplateConfig:
                 raise PriorError(path, f"{where}.{key}", f"{prior.describe()}: expected a "
                                  "scalar prior on positive values (lognormal, halfnormal, "
                                  "loguniform)")
-            if prior.is_fixed and prior.support()[0] <= 0:
-                raise PriorError(path, f"{where}.{key}", "expected a positive value")
+            if prior.is_fixed:
+                raise PriorError(path, f"{where}.{key}", "expected a distribution, not a fixed "
+                                 "value (lognormal, halfnormal, loguniform)")
             hyper[key] = prior
     return TemplateConfig(kind="flexible", num_basis=num, **hyper)
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 from bayeslag.cli._common import CLIError, csv_list, print_json, seed, set_host_devices
 
 __all__ = ["register", "run"]
 
-_PARTS = ("degeneracy", "misspecification", "discrimination")
+_PARTS = ("degeneracy", "misspecification", "discrimination", "real")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,9 +17,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("intrinsic", help="what source-intrinsic lags do to a lag analysis: "
                        "degeneracy, misspecification, discrimination (simulated sources)")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--parts", default=",".join(_PARTS),
-                   help=f"comma list of {', '.join(_PARTS)} (all)")
+    p.add_argument("--parts", default=",".join(_PARTS[:3]),
+                   help=f"comma list of {', '.join(_PARTS)} (default: the first three; 'real' "
+                        "needs --data)")
     p.add_argument("--quick", action="store_true", help="short chains, one realisation")
+    p.add_argument("--data", metavar="DIR", default=os.environ.get("BAYESLAG_DATA_DIR"),
+                   help="real-data folder for the 'real' part (default: $BAYESLAG_DATA_DIR)")
     p.add_argument("--seed", type=seed, default=2026)
     p.add_argument("--realisations", type=int, default=3,
                    help="JP-injected realisations of the discrimination part (3)")
@@ -40,12 +44,15 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--realisations must be >= 1, got {args.realisations}")
     if args.num_chains < 2:
         raise CLIError(f"--num-chains must be >= 2, got {args.num_chains}")
+    if "real" in parts and not args.data:
+        raise CLIError("--parts real needs --data DIR (or BAYESLAG_DATA_DIR)")
     set_host_devices(int(args.num_chains))
     from bayeslag.workflows.intrinsic import run_intrinsic
 
     results = run_intrinsic(args.out, parts=parts, quick=args.quick, seed=args.seed,
                             lambda0=args.lambda0, realisations=args.realisations,
-                            num_chains=args.num_chains, command=getattr(args, "argv", None))
+                            num_chains=args.num_chains, command=getattr(args, "argv", None),
+                            data_dir=args.data)
     if args.json:
         print_json(results)
     else:

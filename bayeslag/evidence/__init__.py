@@ -5,7 +5,7 @@ The models are :class:`~bayeslag.numpyro_models.LagModel` instances.
 ln Z = ln ∫ L(D | θ) p(θ) dθ with every constant included: the priors are normalised
 distributions (numpyro's ``log_prob``), the likelihood is the normalised unbinned density of
 :mod:`bayeslag.likelihood` (paper eq. realistic_pdf), and the sign-marginalised
-``loguniform_scale`` prior carries its ½ per sign. Three independent estimators
+``loguniform_scale`` prior carries its ½ per sign. Independent estimators
 (:func:`log_evidence`), held against each other by ``tests/evidence/test_evidence.py``:
 
 ``"quadrature"`` (ground truth, 1 or 2 scalar dimensions)
@@ -41,6 +41,19 @@ distributions (numpyro's ``log_prob``), the likelihood is the normalised unbinne
     posterior-draw term from arviz-stats' ESS of that term; ``log_evidence_error`` = √RE² (the
     relative error of Z is the absolute error of ln Z). TOOLING.md measured this estimate
     1.1–1.4× too small on known problems; tests/evidence/test_evidence.py measures it again.
+``"laplace"``
+    The Laplace approximation in numpyro's unconstrained space: the mode ẑ of the potential U
+    (the one bridge sampling uses: priors, likelihood factor and log-Jacobian) by a damped
+    Newton iteration with exact derivatives (started from the NUTS draws' median and
+    highest-``lp`` draw when ``posterior`` is given, else from the prior median; converged when
+    the Hessian H is positive definite and the Newton decrement ∇Uᵀ H⁻¹ ∇U ≤ ``laplace_tol``),
+    then ln Z ≈ −U(ẑ) + (d/2) ln 2π − ½ ln det H. Exact for a posterior that is Gaussian in the
+    unconstrained coordinates; it has no Monte Carlo error, so ``log_evidence_error`` is None
+    (``details["error_note"]``). ``details["second_order_term"]`` is the leading neglected
+    (O(1/N)) term of the Laplace series, −⅛ Σ V_iijj + ⅛ Σ_k (Σ_i V_iik)² + 1/12 Σ V_ijk² in
+    coordinates where the Hessian is the identity: the size of the approximation's bias (and
+    ``log_evidence_second_order`` the estimate with it added). A mode on a prior edge, no
+    convergence or an H that is not positive definite raise :class:`LaplaceError`.
 ``"nested"``
     blackjax nested slice sampling (``blackjax.nss``, Yallup, Kroupa & Handley 2026) on the
     unconstrained space: the prior of a particle is the sum of the prior ``log_prob`` and the
@@ -74,12 +87,14 @@ from bayeslag.evidence.bayes_factors import (
 )
 from bayeslag.evidence.density_ratio import savage_dickey
 from bayeslag.evidence.estimate import log_evidence, no_lag_log_evidence
+from bayeslag.evidence.laplace import LaplaceError
 from bayeslag.evidence.results import METHODS, EvidenceResult
 
 __all__ = [
     "METHODS",
     "BayesFactor",
     "EvidenceResult",
+    "LaplaceError",
     "bayes_factor",
     "equivalent_significance",
     "jeffreys_reading",

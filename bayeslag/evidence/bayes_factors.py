@@ -24,8 +24,8 @@ class BayesFactor:
     ----------
     log_bayes_factor : float
         ln B_ab (> 0 favours ``model_a``).
-    error : float
-        1-σ error of ln B_ab.
+    error : float or None
+        1-σ error of ln B_ab (None when an estimate has none, e.g. a Laplace approximation).
     model_a, model_b : str
         Names of the two models (numerator, denominator).
     method : str
@@ -34,7 +34,7 @@ class BayesFactor:
     """
 
     log_bayes_factor: float
-    error: float
+    error: float | None
     model_a: str = "a"
     model_b: str = "b"
     method: str = ""
@@ -64,11 +64,15 @@ def bayes_factor(result_a: EvidenceResult, result_b: EvidenceResult, *, model_a:
     """The Bayes factor ln B_ab = ln Z_a − ln Z_b of two evidence estimates.
 
     Its error is √(σ_a² + σ_b²) (the two estimates independent; for bridge or nested estimates
-    from the same draws this is not so — compute them separately).
+    from the same draws this is not so — compute them separately); None when either estimate
+    has no stated error (``laplace``: an approximation, not a Monte Carlo estimate).
     """
     lnb = result_a.log_evidence - result_b.log_evidence
-    err = math.hypot(result_a.log_evidence_error, result_b.log_evidence_error)
-    return BayesFactor(float(lnb), float(err), model_a, model_b,
+    if result_a.log_evidence_error is None or result_b.log_evidence_error is None:
+        err = None
+    else:
+        err = float(math.hypot(result_a.log_evidence_error, result_b.log_evidence_error))
+    return BayesFactor(float(lnb), err, model_a, model_b,
                        f"{result_a.method} - {result_b.method}")
 
 

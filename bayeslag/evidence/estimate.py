@@ -15,6 +15,7 @@ import numpy as np
 from bayeslag._internal.config import require_x64
 from bayeslag.evidence.bridge import bridge_evidence
 from bayeslag.evidence.densities import as_data
+from bayeslag.evidence.laplace import laplace_evidence
 from bayeslag.evidence.nested import nested_evidence
 from bayeslag.evidence.quadrature import quadrature_evidence
 from bayeslag.evidence.results import METHODS, EvidenceResult
@@ -62,7 +63,8 @@ def log_evidence(model: LagModel, data: ModelData | Sequence[EventData] | EventD
                  num_warmup: int = 1000, num_samples: int = 1000, num_chains: int = 4,
                  num_proposal: int | None = None, bridge_tol: float = 1e-10,
                  bridge_max_iter: int = 1000, scan: int | None = None, tol: float = 1e-8,
-                 max_level: int | None = None) -> EvidenceResult:
+                 max_level: int | None = None, laplace_max_iter: int = 200,
+                 laplace_tol: float = 1e-10, laplace_series: bool = True) -> EvidenceResult:
     """The log marginal likelihood ln Z of a model for one data set, with its error.
 
     Parameters
@@ -70,7 +72,7 @@ def log_evidence(model: LagModel, data: ModelData | Sequence[EventData] | EventD
     model : LagModel
         From :func:`bayeslag.numpyro_models.build_model`.
     data : ModelData or EventData (one per source)
-    method : {"quadrature", "bridge", "nested", "exact"}
+    method : {"quadrature", "bridge", "nested", "laplace", "exact"}
         The estimator (see :mod:`bayeslag.evidence`). ``"exact"``: the no-lag model (λ = 0) of the
         model's sources, :func:`no_lag_log_evidence`.
     rng_key : int or PRNG key
@@ -79,6 +81,8 @@ def log_evidence(model: LagModel, data: ModelData | Sequence[EventData] | EventD
     posterior : xarray.DataTree, optional
         NUTS draws of this model and data (:func:`bayeslag.inference.sample`) for bridge
         sampling; sampled here with ``num_warmup``, ``num_samples``, ``num_chains`` if None.
+        Laplace: the starting points of the mode search (their median and highest-``lp``
+        draw; the prior median if None, no sampling).
     num_live, num_delete, num_inner_steps, termination, max_dead, num_shrinkage
         Nested sampling: live points (≥ 500 recommended), points replaced per step (default
         num_live // 20), slice steps per replacement (default max(5, 3 · dim)), stopping
@@ -92,10 +96,22 @@ def log_evidence(model: LagModel, data: ModelData | Sequence[EventData] | EventD
         Bridge: convergence of the iteration in ln Z.
     scan, tol, max_level
         Quadrature: scan points per axis, tolerance on |I_k − I_(k−1)| (ln Z), finest level.
+    laplace_max_iter, laplace_tol, laplace_series
+        Laplace: Newton iterations per starting point, convergence on the Newton decrement
+        ∇Uᵀ H⁻¹ ∇U (nats), and whether to compute the leading neglected term of the Laplace
+        series (``details["second_order_term"]``).
 
     Returns
     -------
     EvidenceResult
+        ``log_evidence_error`` is None for ``"laplace"`` (no Monte Carlo error; see its
+        ``details["error_note"]``).
+
+    Raises
+    ------
+    LaplaceError
+        ``"laplace"`` without a converged interior mode or with a Hessian that is not positive
+        definite there.
     """
     require_x64()
     if method not in METHODS:
@@ -105,6 +121,9 @@ def log_evidence(model: LagModel, data: ModelData | Sequence[EventData] | EventD
         return no_lag_log_evidence(model, data)
     if method == "quadrature":
         return quadrature_evidence(model, data, scan=scan, tol=tol, max_level=max_level)
+    if method == "laplace":
+        return laplace_evidence(model, data, posterior=posterior, max_iter=laplace_max_iter,
+                                tol=laplace_tol, series=laplace_series)
     if method == "bridge":
         return bridge_evidence(model, data, rng_key=rng_key, posterior=posterior,
                                num_warmup=num_warmup, num_samples=num_samples,

@@ -79,6 +79,7 @@ def nested_evidence(model: LagModel, data: ModelData, *, rng_key: Any, num_live:
     """Log evidence by nested slice sampling (``log_evidence(..., method="nested")``)."""
     from blackjax.ns.base import NSInfo
     from blackjax.ns.utils import log_weights
+    from scipy.special import logsumexp
 
     t0 = time.perf_counter()
     dens = model_densities(model)
@@ -128,7 +129,9 @@ def nested_evidence(model: LagModel, data: ModelData, *, rng_key: Any, num_live:
     logz_mean = float(np.mean(logz_draws))
     logz_sd = float(np.std(logz_draws, ddof=1))
     # information H = ∫ p(θ|D) ln(L/Z) dθ from the mean weights, and the classical error
-    lw_mean = np.log(np.mean(np.exp(logw - top), axis=1)) + np.mean(top)
+    # (log-mean-exp over the shrinkage draws, in logs: a dead point whose weight underflows in
+    # every draw gets −inf, not a log(0) warning)
+    lw_mean = logsumexp(logw, axis=1) - math.log(logw.shape[1])
     w = np.exp(lw_mean - np.max(lw_mean))
     w = w / w.sum()
     ll = np.asarray(allp.loglikelihood)

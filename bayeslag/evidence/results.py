@@ -11,7 +11,7 @@ from typing import Any
 
 __all__ = ["METHODS", "EvidenceResult"]
 
-METHODS = ("quadrature", "bridge", "nested", "exact")
+METHODS = ("quadrature", "bridge", "nested", "laplace", "exact")
 
 
 @dataclass(frozen=True)
@@ -21,11 +21,13 @@ class EvidenceResult:
     Attributes
     ----------
     method : str
-        ``quadrature``, ``bridge``, ``nested`` or ``exact``.
+        ``quadrature``, ``bridge``, ``nested``, ``laplace`` or ``exact``.
     log_evidence : float
         ln Z.
-    log_evidence_error : float
-        The estimator's own 1-σ error of ln Z (see :mod:`bayeslag.evidence` for each).
+    log_evidence_error : float or None
+        The estimator's own 1-σ error of ln Z (see :mod:`bayeslag.evidence` for each); None for
+        ``laplace``, an approximation without a Monte Carlo error (its ``details`` say what its
+        bias is of the order of).
     details : dict
         Method-specific numbers (``time_s``, ``n_evaluations``, ``converged``, ``ess``,
         ``iterations``, ...), JSON-serialisable.
@@ -33,7 +35,7 @@ class EvidenceResult:
 
     method: str
     log_evidence: float
-    log_evidence_error: float
+    log_evidence_error: float | None
     details: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:

@@ -9,13 +9,14 @@ piecewise cubic Hermite interpolant: a sampler then pays microseconds per source
 evaluation instead of a pass over the events.
 
 Error bound. Refinement bisects every interval whose midpoint value differs from the
-interpolant by more than ``tol`` (where L_S is within ``focus`` of its minimum) or more than
-``tol_far`` × (L_S − min L_S) (elsewhere), until no interval does (intervals narrower than
+interpolant by more than ``tol``/2 (where L_S is within ``focus`` of its minimum) or more than
+``tol_far``/2 × (L_S − min L_S) (elsewhere), until no interval does (intervals narrower than
 1e-7 of the range are left: there L_S(μ) jumps, as it does where an event crosses a step of
 the template, and their number and total width are reported); the largest midpoint error of
 the last check is
-returned as ``max_error`` (the cubic Hermite error is O(h⁴) and its maximum in an interval
-sits near the midpoint, so this is the error to the precision of the check). Outside
+returned as ``max_error`` (the cubic Hermite error is O(h⁴) and peaks near the midpoint; a
+denser check found the largest error of an interval up to 1.4 × its midpoint error, hence the
+factor 1/2: the error stays below ``tol``). Outside
 [μ_lo, μ_hi] the interpolant continues linearly with the end slope plus a steep quadratic wall,
 which a sampler treats as no support: the range is chosen from the priors so that it holds
 all but a negligible prior mass (:meth:`bayeslag.numpyro_models.LagModel.mu_ranges`).
@@ -32,7 +33,7 @@ import numpy as np
 from bayeslag.likelihood import EventData, profile_function
 from bayeslag.sources import SourceModel
 
-__all__ = ["MuInterpolant", "build_interpolant", "interpolant_value"]
+__all__ = ["MuInterpolant", "build_interpolant", "function_interpolant", "interpolant_value"]
 
 #: Tolerance in −2 ln L near the minimum (within ``focus``): 1e-3, i.e. 5e-4 in ln L, far below
 #: the Monte Carlo error of any posterior quantile or evidence estimate.
@@ -48,6 +49,10 @@ _MAX_NODES = 1 << 14
 _MIN_WIDTH = 1e-7
 _CHUNK = 64  # μ points per call of the compiled evaluator
 _WALL = 1e6  # −2 ln L added per squared range length outside [μ_lo, μ_hi]
+#: Refinement target as a fraction of tol: an interval's midpoint error understates its largest
+#: error by up to 1.4× where L⁽⁴⁾ varies inside it (GRB 090510: 1.05e-3 at tol 1e-3, measured
+#: with 64 points per interval; tests/numpyro_models/test_intrinsic.py)
+_SAFETY = 0.5
 
 
 class MuInterpolant(NamedTuple):
@@ -155,9 +160,6 @@ def build_interpolant(data: EventData, source: SourceModel, order: int, mu_lo: f
         window there) and the finite part does not hold the minimum, or when refinement would
         need more than 16 384 nodes.
     """
-    if not (np.isfinite(mu_lo) and np.isfinite(mu_hi) and mu_hi > mu_lo):
-        raise ValueError(f"interpolant range must be finite with mu_hi > mu_lo, got "
-                         f"[{mu_lo}, {mu_hi}]")
     fn = _evaluator(source, order, data)
 
     def evaluate(mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -172,6 +174,36 @@ def build_interpolant(data: EventData, source: SourceModel, order: int, mu_lo: f
             gs.append(np.asarray(g))
         return np.concatenate(vs)[:n], np.concatenate(gs)[:n]
 
+    return _refine(evaluate, mu_lo, mu_hi, tol, tol_far, focus, num_start)
+
+
+def function_interpolant(neg2_log_likelihood: Any, mu_lo: float, mu_hi: float, *,
+                         tol: float = DEFAULT_TOL, tol_far: float = DEFAULT_TOL_FAR,
+                         focus: float = DEFAULT_FOCUS, num_start: int = 129
+                         ) -> tuple[MuInterpolant, dict[str, Any]]:
+    """:func:`build_interpolant` for any function μ ↦ L_S(μ) (an IRF likelihood, a sum of runs).
+
+    ``neg2_log_likelihood`` maps a 1-D NumPy array of μ [s TeV^-I] to −2 ln L there. The slopes
+    at the nodes are central differences with step 1e-7 × the range (their error enters the
+    interpolant at O(step²), far below ``tol``); the midpoint check is the same, against the
+    function's own values.
+    """
+    step = 1e-7 * (mu_hi - mu_lo)
+
+    def evaluate(mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = np.concatenate([mus, mus - step, mus + step])
+        vals = np.asarray(neg2_log_likelihood(pts), dtype=np.float64)
+        n = mus.size
+        return vals[:n], (vals[2 * n:] - vals[n:2 * n]) / (2.0 * step)
+
+    return _refine(evaluate, mu_lo, mu_hi, tol, tol_far, focus, num_start)
+
+
+def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: float,
+            focus: float, num_start: int) -> tuple[MuInterpolant, dict[str, Any]]:
+    if not (np.isfinite(mu_lo) and np.isfinite(mu_hi) and mu_hi > mu_lo):
+        raise ValueError(f"interpolant range must be finite with mu_hi > mu_lo, got "
+                         f"[{mu_lo}, {mu_hi}]")
     x = np.linspace(mu_lo, mu_hi, num_start)
     y, d = evaluate(x)
     finite = np.isfinite(y) & np.isfinite(d)
@@ -203,7 +235,8 @@ def build_interpolant(data: EventData, source: SourceModel, order: int, mu_lo: f
         err = np.where(np.isfinite(err), err, np.inf)
         lowest = np.minimum(np.minimum(y[:-1], y[1:]), ym)
         near = lowest <= np.min(y) + focus
-        bad = np.where(near, err > tol, err > tol_far * (lowest - np.min(y)))
+        bad = np.where(near, err > _SAFETY * tol,
+                       err > _SAFETY * tol_far * (lowest - np.min(y)))
         narrow = (x[1:] - x[:-1]) < min_width
         resolved = ~(bad & narrow)
         err_near = float(np.max(err[near & resolved], initial=0.0))

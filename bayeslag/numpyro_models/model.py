@@ -233,11 +233,13 @@ class LagModel:
         self._tau_scales = tuple(default_intrinsic_scale(s, self.order) for s in self.sources)
         self.source_classes: tuple[str, ...] = ()
         if self.intrinsic.mode != "none":
-            unknown = [n for n in (*self.intrinsic.tau, *self.intrinsic.classes)
-                       if n not in names]
+            unknown = [(t, n) for t, table in (("tau", self.intrinsic.tau),
+                                               ("classes", self.intrinsic.classes))
+                       for n in table if n not in names]
             if unknown:
-                raise PriorError(origin, f"intrinsic.{unknown[0]}",
-                                 f"source '{unknown[0]}' is not part of this fit; its sources "
+                table, bad = unknown[0]
+                raise PriorError(origin, f"intrinsic.{table}.{bad}",
+                                 f"source '{bad}' is not part of this fit; its sources "
                                  f"are: {', '.join(names)}")
         # aligned coordinates need a normal τ prior (the population is normal by definition)
         # and a λ prior that is not the sign-marginalised one (its λ has no single sign)
@@ -759,6 +761,10 @@ class LagModel:
         out = []
         for i, (events, model) in enumerate(zip(data.events, models, strict=True)):
             mu = lam * kappas[i] + shifts[i]
+            if per == "source" and data.interpolants is not None and \
+                    data.interpolants[i] is not None and not self._exact[i]:
+                out.append(-0.5 * interpolant_value(data.interpolants[i], mu))
+                continue
             logp = per_event_log_density(mu, events, model, jnp.float64(1.0), self.order)
             out.append(jnp.sum(logp) if per == "source" else logp)
         return out

@@ -6,9 +6,10 @@ Three parts, each a sub-folder with ``results.json``, ``results.md``, figures an
 ``degeneracy``
     No lag at all in the data. The joint posterior (λ, τ_S) of GRB 090510 alone (per-source
     intrinsic lag: a ridge, λκ_S + μ_int,S fixed by the data), of the four sources with a
-    per-source τ_S each (still one free combination per source) and of the four with the
-    hierarchical population model (τ_S tied within each class): how wide λ's interval is and
-    how strongly λ and τ_S correlate in each.
+    per-source τ_S each (still one free combination per source), of the four with the
+    hierarchical population model (τ_S ~ N(mean_c, scale_c) per class, default hyperpriors)
+    and of the four with one common τ (one population whose scale is 1e-3 of the smallest
+    default scale): how wide λ's interval is and how strongly λ and τ_S correlate in each.
 ``misspecification``
     No propagation lag, intrinsic lags that mimic a JP lag of λ0 exactly
     (τ_S = λ0 κ_JP(z_S) / (1+z_S)², so that μ_int,S = λ0 κ_S): the λ-only model's 95 % interval
@@ -20,6 +21,13 @@ Three parts, each a sub-folder with ``results.json``, ``results.md``, figures an
     realisations (λ = 34.62 s/TeV, Λ = E_P), ln B(JP vs card) for the paper's other cards from
     the λ-only model (quadrature) and from the hierarchical model (bridge sampling from NUTS),
     for the AGN, the GRBs and all four sources.
+``real``
+    The real photons of the real-data issue (``bayeslag real``): PKS 2155-304 (the H.E.S.S. DR1
+    runs, IRF likelihood, one τ for all runs), GRB 090510 and GRB 080916C (Fermi-LAT, cards
+    built from the photons). Each source's −2 ln L(μ) is tabulated once
+    (:func:`bayeslag.numpyro_models.interpolant.function_interpolant` over
+    :func:`bayeslag.frequentist.lambda_neg2_log_likelihood`), and λ-only, per-source and
+    hierarchical JP fits run on it side by side.
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ from bayeslag.likelihood import EventData
 
 __all__ = ["PARTS", "run_intrinsic"]
 
-PARTS = ("degeneracy", "misspecification", "discrimination")
+PARTS = ("degeneracy", "misspecification", "discrimination", "real")
 SOURCES = ("grb090510_lat", "grb190114c_magic", "mkn501_magic2005", "pks2155_hess2006")
 SUBSETS = {"agn": ("mkn501_magic2005", "pks2155_hess2006"),
            "grb": ("grb090510_lat", "grb190114c_magic"), "all": SOURCES}
@@ -70,13 +78,14 @@ def _kappa_jp(sources: Sequence[str]) -> dict[str, float]:
 
 
 def _fit(card: str, sources: Sequence[str], events: list[EventData], mode: str, *, seed: int,
-         num_warmup: int, num_samples: int, num_chains: int) -> tuple[Any, Any, dict]:
+         num_warmup: int, num_samples: int, num_chains: int,
+         table: dict | None = None) -> tuple[Any, Any, dict]:
     from bayeslag.inference import sample, summarize
     from bayeslag.numpyro_models import build_model, interpolated_data
     from bayeslag.priors import parse_priors
 
-    model = build_model(card, list(sources), parse_priors({"intrinsic": {"mode": mode}},
-                                                          "bayeslag intrinsic"))
+    model = build_model(card, list(sources), parse_priors(
+        {"intrinsic": {"mode": mode, **(table or {})}}, "bayeslag intrinsic"))
     data, info = interpolated_data(model, model.data(events))
     tree = sample(model, data, rng_key=seed, num_warmup=num_warmup, num_samples=num_samples,
                   num_chains=num_chains, pointwise="source",
@@ -134,16 +143,27 @@ def _nolag(sources: Sequence[str], events: list[EventData]) -> float:
 
 
 def _degeneracy(out: Path, cfg: dict) -> dict[str, Any]:
+    from bayeslag.numpyro_models import default_intrinsic_scale
+    from bayeslag.sources import load_source
+
     events = _events(cfg["seed"], SOURCES, 0.0, {}, cfg["boost"])
+    # one population for all four with a scale 1e-3 of the smallest default: one common τ
+    t_min = min(default_intrinsic_scale(load_source(s), 1) for s in SOURCES)
+    common = {"classes": {s: "agn_flare" for s in SOURCES},
+              "population": {"agn_flare": {"scale": {"dist": "lognormal",
+                                                     "loc": math.log(1e-3 * t_min),
+                                                     "scale": 0.1}}}}
     rows, panels = [], []
-    for label, sources, mode in (("GRB 090510 alone, per-source τ", SOURCES[:1], "per-source"),
-                                 ("four sources, per-source τ", SOURCES, "per-source"),
-                                 ("four sources, hierarchical τ", SOURCES, "hierarchical")):
+    for label, sources, mode, table in (
+            ("GRB 090510 alone, per-source τ", SOURCES[:1], "per-source", None),
+            ("four sources, per-source τ", SOURCES, "per-source", None),
+            ("four sources, hierarchical τ (per class)", SOURCES, "hierarchical", None),
+            ("four sources, one common τ", SOURCES, "hierarchical", common)):
         evs = events[:len(sources)]
         model, (_, tree), res = _fit("JP", sources, evs, mode, seed=cfg["seed"],
                                      num_warmup=cfg["num_warmup"],
                                      num_samples=cfg["num_samples"],
-                                     num_chains=cfg["num_chains"])
+                                     num_chains=cfg["num_chains"], table=table)
         rows.append(_row(label, model, tree, res["summary"], 0.0))
         panels.append((label, np.asarray(tree["posterior"]["lam"]).reshape(-1),
                        np.asarray(tree["posterior"]["tau.grb090510_lat"]).reshape(-1)))
@@ -287,11 +307,94 @@ def _pair(card: str, names: Sequence[str], evs: list[EventData], prior: Any) -> 
     return lam_model, hier_model, lam_model.data(evs), data_h
 
 
+def _real(out: Path, cfg: dict) -> dict[str, Any]:
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from bayeslag.cards import load
+    from bayeslag.frequentist import lambda_neg2_log_likelihood
+    from bayeslag.inference import sample, summarize
+    from bayeslag.numpyro_models import build_model
+    from bayeslag.numpyro_models.interpolant import function_interpolant
+    from bayeslag.physics import kappa_star
+    from bayeslag.priors import parse_priors
+    from bayeslag.workflows.real import (
+        GRB080916C,
+        GRB090510,
+        HESS_PKS2155,
+        build_lat,
+        hess_datasets,
+    )
+
+    if not cfg.get("data_dir"):
+        raise ValueError("the real part needs --data DIR (the folder of bayeslag real)")
+    data_dir = Path(cfg["data_dir"])
+    groups: list[tuple[Any, str, list[tuple[Any, Any]]]] = []
+    runs, _, _ = hess_datasets(HESS_PKS2155, data_dir, None, lambda msg: None)
+    first = runs[0][1].card
+    groups.append((dataclasses.replace(first, name="pks2155_hess_dr1", source_class="agn_flare",
+                                       aliases=()), "PKS 2155-304 (H.E.S.S. DR1, IRF)", runs))
+    for a, label in ((GRB090510, "GRB 090510 (Fermi-LAT)"),
+                     (GRB080916C, "GRB 080916C (Fermi-LAT)")):
+        _, card, data = build_lat(a, data_dir)
+        groups.append((dataclasses.replace(card, source_class="grb"), label, [(data, card)]))
+    jp = load("JP")
+    cards = [g[0] for g in groups]
+    priors = {mode: parse_priors({"intrinsic": {"mode": mode}}, "bayeslag intrinsic")
+              for mode in ("none", "per-source", "hierarchical")}
+    rows, infos = [], {}
+    for mode, pc in priors.items():
+        model = build_model(jp, cards, pc)
+        ranges = model.mu_ranges()
+        interps = []
+        for (card, _label, sets), (lo, hi) in zip(groups, ranges, strict=True):
+            kappa = float(kappa_star(jnp.float64(card.redshift), jp))
+
+            def neg2(mus, sets=sets, kappa=kappa):
+                return lambda_neg2_log_likelihood(sets, jp, np.asarray(mus) / kappa)
+
+            interp, info = function_interpolant(neg2, lo, hi)
+            interps.append(interp)
+            infos[f"{mode}/{card.name}"] = info
+        # the events are not needed: every source is evaluated through its interpolant
+        stub = EventData(np.zeros(1), np.ones(1), np.zeros(1, dtype=bool))
+        data = model.data([stub] * len(cards))._replace(interpolants=tuple(interps))
+        if mode == "none":
+            tree = sample(model, data, rng_key=cfg["seed"], num_warmup=cfg["num_warmup"],
+                          num_samples=cfg["num_samples"], num_chains=cfg["num_chains"],
+                          pointwise="source")
+        else:
+            tree = sample(model, data, rng_key=cfg["seed"], num_warmup=cfg["num_warmup"],
+                          num_samples=cfg["num_samples"], num_chains=cfg["num_chains"],
+                          pointwise="source",
+                          target_accept_prob=0.95 if mode == "hierarchical" else None)
+        row = _row(mode, model, tree, summarize(tree), 0.0)
+        lam = np.asarray(tree["posterior"]["lam"]).reshape(-1)
+        q95 = float(np.quantile(lam, 0.95))
+        from bayeslag.physics import PLANCK_ENERGY_GEV, scale_from_lambda
+
+        row["Lambda_subluminal_EP"] = (float(scale_from_lambda(q95, 1)) / PLANCK_ENERGY_GEV
+                                       if q95 > 0 else None)
+        rows.append(row)
+    lines = ["Sources: " + "; ".join(g[1] for g in groups) + ".", "",
+             "| model | λ 95 % [s/TeV] | 0 inside | Λ_JP > (95 %, subluminal) [E_P] | R̂ max | "
+             "divergences |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lim = r["Lambda_subluminal_EP"]
+        lines.append(f"| {r['fit']} | [{r['lambda_ci95'][0]:.3g}, {r['lambda_ci95'][1]:.3g}] | "
+                     f"{'yes' if r['zero_inside_ci95'] else 'no'} | "
+                     f"{'—' if lim is None else f'{lim:.3g}'} | {r['r_hat_max']:.4f} | "
+                     f"{r['divergences']} |")
+    return {"rows": rows, "interpolants": infos, "table": lines,
+            "sources": [g[1] for g in groups]}
+
+
 def run_intrinsic(out_dir: str | Path, *, parts: Sequence[str] = PARTS, quick: bool = False,
                   seed: int = 2026, boost: float = 10.0, lambda0: float = 10.0,
                   realisations: int = 3, models: Sequence[str] | None = None,
-                  num_chains: int = 4, command: Sequence[str] | None = None
-                  ) -> dict[str, Any]:
+                  num_chains: int = 4, command: Sequence[str] | None = None,
+                  data_dir: str | Path | None = None) -> dict[str, Any]:
     """Run the parts of the intrinsic-lag study and write one sub-folder per part.
 
     Parameters
@@ -309,6 +412,8 @@ def run_intrinsic(out_dir: str | Path, *, parts: Sequence[str] = PARTS, quick: b
     models : the cards of ``discrimination`` (default the paper's six)
     num_chains : NUTS chains (1000 + 1000 each, or 300 + 300 with ``quick``)
     command : the command line for ``provenance.json``
+    data_dir : the real-data folder (``fermi-lat-grbs/``, ``hess-dl3-dr1-pks2155/``) for
+        ``real``
 
     Returns
     -------
@@ -325,7 +430,8 @@ def run_intrinsic(out_dir: str | Path, *, parts: Sequence[str] = PARTS, quick: b
            "realisations": 1 if quick else realisations,
            "models": list(models or PAPER_MODELS),
            "num_warmup": 300 if quick else 1000, "num_samples": 300 if quick else 1000,
-           "num_chains": 2 if quick else num_chains, "quick": quick}
+           "num_chains": 2 if quick else num_chains, "quick": quick,
+           "data_dir": None if data_dir is None else str(data_dir)}
     out_dir = Path(out_dir)
     results = {}
     for part in parts:
@@ -333,16 +439,21 @@ def run_intrinsic(out_dir: str | Path, *, parts: Sequence[str] = PARTS, quick: b
         folder.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         res = {"degeneracy": _degeneracy, "misspecification": _misspecification,
-               "discrimination": _discrimination}[part](folder, cfg)
+               "discrimination": _discrimination, "real": _real}[part](folder, cfg)
         res["wall_s"] = round(time.perf_counter() - t0, 1)
         record = provenance(list(command) if command is not None else None,
                             {**cfg, "part": part})
+        if part == "real":
+            from bayeslag.events import HESS_DR1_ATTRIBUTION
+
+            record["data_attribution"] = HESS_DR1_ATTRIBUTION
         write_json(folder / "results.json", res)
         (folder / "results.md").write_text(
             f"# Intrinsic lags: {part}\n\n" + "\n".join(res["table"]) + "\n\n"
-            f"Boosted ({boost:g}×) simulations of the four paper sources, seed {seed}; NUTS "
-            f"{cfg['num_chains']} × ({cfg['num_warmup']} + {cfg['num_samples']}) on the μ "
-            f"interpolant; {res['wall_s']} s.\n", encoding="utf-8")
+            + (f"Boosted ({boost:g}×) simulations of the four paper sources, seed {seed}; "
+               if part != "real" else "Real photons (see results/real); ")
+            + f"NUTS {cfg['num_chains']} × ({cfg['num_warmup']} + {cfg['num_samples']}) on "
+            f"the μ interpolant; {res['wall_s']} s.\n", encoding="utf-8")
         write_provenance(folder / "provenance.json", record=record)
         results[part] = res
     return results

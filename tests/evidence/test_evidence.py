@@ -346,7 +346,7 @@ def test_quadrature_rejects_three_dimensions():
     with pytest.raises(ValueError, match="1 or 2 scalar"):
         log_evidence(model, jnp.zeros(1), "quadrature")
     with pytest.raises(ValueError, match="method must be"):
-        log_evidence(model, jnp.zeros(1), "laplace")
+        log_evidence(model, jnp.zeros(1), "simpson")
 
 
 # ----------------------------------------------------------------------------------------------
