@@ -1,14 +1,19 @@
 """Benchmark of NUTS (bayeslag.inference.sample) on the combined four-source boosted data set.
 
-One boosted (boost = 10, "fixed" mode) realisation of each built-in source card, simulated with
-JP and λ = ``--lag`` (default 0), fitted jointly with JP:
+One boosted (boost = 10, "fixed" mode) realisation of each of the paper's four source cards
+(``bayeslag.study.PAPER_SOURCES`` in sorted order, seeds ``--seed`` + i: the data of the recorded
+runs; the data-derived card ``grb090510_lat_data`` is not one of them), simulated with JP and
+λ = ``--lag`` (default 0), fitted jointly with JP:
 
 * ``lambda``: λ only, the default prior of ``bayeslag fit`` (uniform on ±4 × the lag that
   moves the highest-energy photons of the most constraining source by one window);
 * ``nuisance``: λ plus 12 nuisance parameters (13 dimensions) — every source's spectral index,
   every background fraction, GRB 090510's two pulse centres, GRB 190114C's decay index,
   Mkn 501's pulse centre and width — with priors centred on the card values
-  (``NUISANCE_PRIORS``).
+  (``NUISANCE_PRIORS``);
+* ``hierarchical``: the nuisance case plus source-intrinsic lags τ_S drawn from a population
+  per source class (``{"intrinsic": {"mode": "hierarchical"}}``, PHYSICS.md), where the prior
+  files accept an ``[intrinsic]`` table.
 
 4 chains × (1000 warm-up + 1000 draws) each (``--num-warmup``, ``--num-samples``,
 ``--num-chains``). ``numpyro.set_host_device_count`` gives one XLA host device per chain
@@ -24,12 +29,22 @@ DataTree), ``run_s`` the whole ``sample()`` call (it adds the per-source log-lik
 every draw for the log_likelihood group). The process CPU time is recorded too: on a shared
 machine it tells how much of the wall time the process actually computed.
 
-Target (issue): λ-only combined fit ≤ 30 s on a 2-core machine after compilation.
+Memory: ``peak_rss_mb`` is the process's peak resident set size (``resource.getrusage``)
+after the case; it is a high-water mark over the whole process, so run one case per process to
+attribute it. Multi-dimensional cases are preconditioned (``bayeslag.inference.sample``,
+``precondition``; ``--no-precondition`` turns it off for comparison), and parallel chains fix
+glibc's mmap threshold (``limit_malloc_mmap_threshold``).
+
+Targets (issues 5, 14): λ-only combined fit ≤ 30 s on a 2-core machine after compilation;
+nuisance (and hierarchical) fit ≤ 10 minutes wall in all and ≤ 4 GB peak RSS, R̂ ≤ 1.01, bulk
+ESS ≥ 400 for every site, no divergences.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_nuts.py [--cases lambda nuisance]
         [--chain-method parallel] [--output benchmarks/results/nuts.json]
+    .venv/bin/python benchmarks/bench_nuts.py --cases nuisance \
+        --output benchmarks/results/nuts_nuisance.json
 """
 
 from __future__ import annotations
@@ -38,6 +53,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import sys
 import time
 from pathlib import Path
@@ -60,7 +76,7 @@ from bayeslag.likelihood import EventData  # noqa: E402
 from bayeslag.numpyro_models import build_model  # noqa: E402
 from bayeslag.priors import parse_priors  # noqa: E402
 from bayeslag.simulate import simulate  # noqa: E402
-from bayeslag.sources import available_sources  # noqa: E402
+from bayeslag.study import PAPER_SOURCES  # noqa: E402
 
 #: Nuisance priors of the ``nuisance`` case (prior file layout of bayeslag.priors).
 NUISANCE_PRIORS = {
@@ -88,6 +104,16 @@ NUISANCE_PRIORS = {
 }
 
 
+#: The ``hierarchical`` case: the nuisance priors plus population-drawn intrinsic lags.
+HIERARCHICAL_PRIORS = {**NUISANCE_PRIORS, "intrinsic": {"mode": "hierarchical"}}
+
+CASES = {"lambda": {}, "nuisance": NUISANCE_PRIORS, "hierarchical": HIERARCHICAL_PRIORS}
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
 def _cpu_seconds() -> float:
     t = os.times()
     return t.user + t.system
@@ -108,14 +134,15 @@ def _timed(model, data, seed, args):
     wall0, cpu0 = time.perf_counter(), _cpu_seconds()
     dt = sample(model, data, rng_key=seed, num_warmup=args.num_warmup,
                 num_samples=args.num_samples, num_chains=args.num_chains,
-                chain_method=args.chain_method, pointwise="source")
+                chain_method=args.chain_method, pointwise="source",
+                precondition=False if args.no_precondition else None)
     return dt, time.perf_counter() - wall0, _cpu_seconds() - cpu0, float(
         dt.attrs["sampling_wall_time_s"])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", nargs="+", choices=("lambda", "nuisance"),
+    parser.add_argument("--cases", nargs="+", choices=tuple(CASES),
                         default=["lambda", "nuisance"])
     parser.add_argument("--num-warmup", type=int, default=1000)
     parser.add_argument("--num-samples", type=int, default=1000)
@@ -128,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=2,
                         help="calls of the lambda case; the first includes the compilation")
     parser.add_argument("--nuisance-repeats", type=int, default=1,
-                        help="calls of the nuisance case (each takes minutes)")
+                        help="calls of the nuisance and hierarchical cases")
+    parser.add_argument("--no-precondition", action="store_true",
+                        help="sample without the Hessian whitening (for comparison)")
     parser.add_argument("--output", type=Path,
                         default=Path(__file__).resolve().parent / "results" / "nuts.json")
     args = parser.parse_args(argv)
@@ -144,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{machine['jax_backend']} with {machine['devices']} devices, load average "
           f"{machine['load_average_before']}", flush=True)
 
-    names = available_sources()
+    names = sorted(PAPER_SOURCES)
     events = []
     for i, name in enumerate(names):
         batch = simulate(args.seed + i, name, "JP", args.lag, boost=args.boost)
@@ -155,10 +184,11 @@ def main(argv: list[str] | None = None) -> int:
 
     results = []
     for case in args.cases:
-        priors = parse_priors(NUISANCE_PRIORS if case == "nuisance" else {}, "bench_nuts.py")
+        load_before = load_average()
+        priors = parse_priors(CASES[case], "bench_nuts.py")
         model = build_model("JP", names, priors)
         data = model.data(events)
-        repeats = max(args.nuisance_repeats if case == "nuisance" else args.repeats, 1)
+        repeats = max(args.repeats if case == "lambda" else args.nuisance_repeats, 1)
         _COMPILE["s"] = 0.0
         first = _timed(model, data, args.seed, args)
         compile_measured = _COMPILE["s"]
@@ -173,8 +203,10 @@ def main(argv: list[str] | None = None) -> int:
         ess = min(summary["ess_bulk"]["lam"], summary["ess_tail"]["lam"])
         ess_all = min(min(summary["ess_bulk"].values()), min(summary["ess_tail"].values()))
         steps = dt["sample_stats"]["n_steps"].values
+        at_max = dt["sample_stats"]["reached_max_treedepth"].values
         row = {
             "case": case,
+            "precondition": json.loads(dt.attrs["sampler"]).get("precondition"),
             "num_sampled_dims": sum(1 if s.size is None else s.size for s in model.sites),
             "sites": list(summary["r_hat"]),
             "repeats": repeats,
@@ -188,10 +220,16 @@ def main(argv: list[str] | None = None) -> int:
             "ess_tail_lambda": round(summary["ess_tail"]["lam"], 1),
             "ess_per_s_lambda": round(ess / sampling, 1),
             "ess_min_all": round(ess_all, 1),
+            "ess_bulk_min": round(min(summary["ess_bulk"].values()), 1),
+            "ess_bulk": {k: round(v, 1) for k, v in summary["ess_bulk"].items()},
+            "r_hat": {k: round(v, 4) for k, v in summary["r_hat"].items()},
             "ess_per_s_min_all": round(ess_all / sampling, 1),
             "r_hat_max": round(max(summary["r_hat"].values()), 4),
             "divergences": summary["divergences"],
             "mean_leapfrog_steps": round(float(np.mean(steps)), 2),
+            "draws_at_max_tree_depth": int(np.sum(at_max)),
+            "peak_rss_mb": round(_peak_rss_mb(), 1),
+            "load_average_before": load_before,
             "diagnostics_ok": summary["diagnostics_ok"],
             "lambda_mean": summary["lambda_mean"], "lambda_ci95": summary["lambda_ci95"],
             "load_average_after": load_average(),
@@ -208,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         "chain_method": args.chain_method, "repeats": args.repeats,
         "nuisance_repeats": args.nuisance_repeats, "machine": machine, "results": results,
         "nuisance_priors": NUISANCE_PRIORS,
+        "priors": {case: CASES[case] for case in args.cases},
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(record, indent=2) + "\n")

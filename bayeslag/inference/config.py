@@ -12,7 +12,11 @@ POINTWISE_LIMIT = 20_000_000
 
 @dataclass(frozen=True)
 class SamplerConfig:
-    """NUTS settings (hashable: one compiled chain function per model and config)."""
+    """NUTS settings (hashable: one compiled chain function per model and config).
+
+    ``precondition``: sample in whitened coordinates u, z = z₀ + L u with L Lᵀ the inverse
+    Hessian of the potential at the initial point z₀ (see :func:`bayeslag.inference.sample`).
+    """
 
     num_warmup: int = 1000
     num_samples: int = 1000
@@ -23,3 +27,4 @@ class SamplerConfig:
     dense_mass: bool = True
     progress: bool = False
     forward_mode: bool = False
+    precondition: bool = False

@@ -6,6 +6,8 @@ data as dynamic arguments, compiled once and cached; parallel, sequential or vec
 
 from __future__ import annotations
 
+import ctypes
+import os
 import sys
 import time
 import weakref
@@ -16,6 +18,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from bayeslag._internal.config import require_x64
 from bayeslag._internal.jaxtools import as_key
@@ -24,7 +27,15 @@ from bayeslag.inference.datatree import build_datatree
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import LagModel, ModelData
 
-__all__ = ["default_chain_method", "default_target_accept", "sample", "sample_batch"]
+__all__ = [
+    "default_chain_method",
+    "default_precondition",
+    "default_target_accept",
+    "limit_malloc_mmap_threshold",
+    "sample",
+    "sample_batch",
+    "whitening_factor",
+]
 
 _SIGN_STREAM = 0x5167  # fold_in data of the key that draws the sign (loguniform_scale prior)
 
@@ -74,9 +85,23 @@ class _Compiled:
                 z[name] = inv_transforms[name].inv(jnp.median(d.sample(k, (15,)), axis=0))
             return z
 
-        init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
-        names = tuple(sorted(prototype))
-        dense = [names] if (config.dense_mass and _num_dims(prototype) > 1) else []
+        precondition = config.precondition
+        if precondition:
+            # NUTS runs on u with z = z0 + L u (flat z in ravel_pytree's sorted-key order); the
+            # map is linear, so the potential needs no Jacobian and its values are unchanged.
+            _, unravel = ravel_pytree(prototype)
+
+            def whitened_potential_gen(data, z0, factor):
+                potential = potential_fn_gen(data)
+                return lambda u: potential(unravel(z0 + factor @ u))
+
+            init_kernel, sample_kernel = hmc(potential_fn_gen=whitened_potential_gen,
+                                             algo="NUTS")
+            dense = bool(config.dense_mass)
+        else:
+            init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
+            names = tuple(sorted(prototype))
+            dense = [names] if (config.dense_mass and _num_dims(prototype) > 1) else []
         warmup, draws = config.num_warmup, config.num_samples
         rate = _progress_rate(warmup + draws)
         progress = config.progress
@@ -89,18 +114,34 @@ class _Compiled:
 
         def chain(rng_key, data):
             k_init, k_run = jax.random.split(rng_key)
-            state = init_kernel(initial_z(k_init), warmup,
+            z_init = initial_z(k_init)
+            if precondition:
+                z0 = ravel_pytree(z_init)[0]
+                potential = potential_fn_gen(data)
+                hessian = jax.hessian(lambda f: potential(unravel(f)))(z0)
+                factor = whitening_factor(hessian)
+                args = (data, z0, factor)
+                start = jnp.zeros_like(z0)
+
+                def to_z(u):
+                    return unravel(z0 + factor @ u)
+            else:
+                args, start = (data,), z_init
+
+                def to_z(u):
+                    return u
+            state = init_kernel(start, warmup,
                                 target_accept_prob=config.target_accept_prob,
                                 max_tree_depth=config.max_tree_depth, dense_mass=dense,
                                 forward_mode_differentiation=config.forward_mode,
-                                model_args=(data,), rng_key=k_run)
+                                model_args=args, rng_key=k_run)
             valid = jnp.isfinite(state.potential_energy)
 
             # one loop over warm-up and draws: the NUTS step (and the likelihood and its
             # gradient inside it) is compiled once, not once per phase
             def step(s, i):
                 tick(i, rate)
-                s = sample_kernel(s, model_args=(data,))
+                s = sample_kernel(s, model_args=args)
                 stats = {"diverging": s.diverging, "energy": s.energy,
                          "potential_energy": s.potential_energy, "num_steps": s.num_steps,
                          "accept_prob": s.accept_prob, "step_size": s.adapt_state.step_size}
@@ -108,7 +149,7 @@ class _Compiled:
 
             state, (zs, stats) = jax.lax.scan(step, state, jnp.arange(warmup + draws))
             zs, stats = jax.tree.map(lambda x: x[warmup:], (zs, stats))
-            samples = jax.vmap(postprocess_fn_gen(data))(zs)
+            samples = jax.vmap(lambda u: postprocess_fn_gen(data)(to_z(u)))(zs)
             return samples, stats, valid
 
         self.chain = chain
@@ -141,6 +182,82 @@ def _num_dims(tree: Mapping[str, Any]) -> int:
     return int(sum(np.size(v) for v in tree.values()))
 
 
+def whitening_factor(hessian: Any, rel_floor: float = 1e-10) -> jax.Array:
+    """A factor L with L Lᵀ = H⁻¹ for the Hessian H of a potential, made positive definite.
+
+    H = V diag(e) Vᵀ (symmetrised); the factor is V diag(1/√a) with a = max(|e|, rel_floor ·
+    max|e|): a direction of negative curvature (an initial point away from the mode) keeps its
+    scale instead of breaking the factorisation, and a flat one gets a finite scale. A
+    non-finite H (or H = 0) gives the identity. Mapping z = z₀ + L u makes the potential's
+    Hessian at z₀ the identity in u, the scale NUTS starts its warm-up with.
+
+    Parameters
+    ----------
+    hessian : array (n, n)
+        Hessian of the potential (negative log density) in the unconstrained space.
+    rel_floor : float
+        Smallest curvature kept, relative to the largest.
+
+    Returns
+    -------
+    jax.Array (n, n)
+    """
+    h = jnp.asarray(hessian, dtype=jnp.float64)
+    n = h.shape[-1]
+    finite = jnp.all(jnp.isfinite(h))
+    h = jnp.where(finite, 0.5 * (h + h.T), jnp.eye(n))
+    e, v = jnp.linalg.eigh(h)
+    a = jnp.abs(e)
+    top = jnp.max(a)
+    a = jnp.where(top > 0, jnp.maximum(a, rel_floor * top), 1.0)
+    return jnp.where(finite & (top > 0), v / jnp.sqrt(a), jnp.eye(n))
+
+
+def default_precondition(model: LagModel) -> bool:
+    """True when more than one dimension is sampled (see :func:`sample`, ``precondition``)."""
+    return sum(1 if s.size is None else s.size for s in model.sites) > 1
+
+
+_M_MMAP_THRESHOLD = -3  # glibc <malloc.h>
+_MMAP_THRESHOLD_BYTES = 65536
+_MALLOC_STATE: dict[str, bool | None] = {"set": None}
+
+
+def limit_malloc_mmap_threshold() -> bool:
+    """Fix glibc's mmap threshold at 64 KiB (``mallopt(M_MMAP_THRESHOLD, 65536)``), once.
+
+    Chains in parallel (``jax.pmap`` over host devices) allocate their per-event temporaries
+    on one thread per device. glibc raises its mmap threshold dynamically after the first
+    large free, so later blocks of 64 KiB–32 MiB come from the per-thread arenas, which are
+    not returned to the system before the XLA execution ends: the process grew by
+    ~150–180 KB per leapfrog step (22.9 GB for the 13-parameter four-source fit, TOOLING.md
+    pitfall 11). A fixed threshold turns the dynamic adjustment off. :func:`sample` calls
+    this for ``chain_method="parallel"``. Nothing is done where the C library has no
+    ``mallopt`` (not glibc) or when ``MALLOC_MMAP_THRESHOLD_`` is set in the environment (the
+    user's choice is kept).
+
+    Returns
+    -------
+    bool
+        Whether the threshold is fixed (by this call, an earlier one, or the environment).
+    """
+    if _MALLOC_STATE["set"] is None:
+        if os.environ.get("MALLOC_MMAP_THRESHOLD_"):
+            _MALLOC_STATE["set"] = True
+        elif not sys.platform.startswith("linux"):
+            _MALLOC_STATE["set"] = False
+        else:
+            try:
+                mallopt = ctypes.CDLL("libc.so.6").mallopt
+            except (OSError, AttributeError):
+                _MALLOC_STATE["set"] = False
+            else:
+                mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+                mallopt.restype = ctypes.c_int
+                _MALLOC_STATE["set"] = mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES) == 1
+    return bool(_MALLOC_STATE["set"])
+
+
 _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -158,8 +275,16 @@ def _compiled(model: LagModel, config: SamplerConfig, data: ModelData) -> _Compi
 
 
 def default_target_accept(model: LagModel) -> float:
-    """0.99 for the sign-marginalised loguniform-scale prior, else numpyro's 0.8."""
-    return 0.99 if model.sign_marginalised else 0.8
+    """Target acceptance by model: 0.99, 0.95 or numpyro's 0.8.
+
+    0.99 for the sign-marginalised loguniform-scale prior; 0.95 for the hierarchical
+    intrinsic-lag model (its posterior narrows towards small population scales: 2 divergences
+    in 4 × 1000 draws of the four boosted sources at 0.9, README "Intrinsic lags"); else 0.8.
+    """
+    if model.sign_marginalised:
+        return 0.99
+    return 0.95 if getattr(model, "intrinsic", None) is not None and \
+        model.intrinsic.mode == "hierarchical" else 0.8
 
 
 def default_chain_method(num_chains: int) -> str:
@@ -174,7 +299,8 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
            chain_method: str | None = None, progress: bool = False,
            target_accept_prob: float | None = None, max_tree_depth: int = 10,
            dense_mass: bool = True, forward_mode: bool | None = None,
-           pointwise: str = "auto", attrs: Mapping[str, Any] | None = None) -> Any:
+           precondition: bool | None = None, pointwise: str = "auto",
+           attrs: Mapping[str, Any] | None = None) -> Any:
     """Run NUTS on a model and return the posterior as an ArviZ DataTree.
 
     Parameters
@@ -203,6 +329,15 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
         Gradients of the potential by forward-mode differentiation (one JVP per sampled
         dimension). Default: on for one sampled dimension, where a JVP costs less than a VJP
         (measured 15–20 % per gradient on the four boosted sources), off otherwise.
+    precondition : bool, optional
+        Sample in whitened coordinates u of the unconstrained space, z = z₀ + L u, with z₀ the
+        initial point and L Lᵀ the inverse Hessian of the potential there
+        (:func:`whitening_factor`; one Hessian per chain, computed inside the compiled chain).
+        Warm-up then starts from unit scales that match the posterior instead of numpyro's
+        identity mass matrix in z, and the adapted (dense) mass matrix is regularised towards
+        the identity in u, not in z. The target distribution is the same (a linear map; the
+        potential values are unchanged). Default (:func:`default_precondition`): on when more
+        than one dimension is sampled.
     pointwise : {"auto", "event", "source"}
         Per-event log-likelihood values, per-source totals, or events unless draws × events
         exceeds :data:`POINTWISE_LIMIT`.
@@ -234,11 +369,15 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
         raise ValueError(f"pointwise must be auto, event or source, got {pointwise!r}")
     if forward_mode is None:
         forward_mode = sum(1 if s.size is None else s.size for s in model.sites) == 1
+    if precondition is None:
+        precondition = default_precondition(model)
     if target_accept_prob is None:
         target_accept_prob = default_target_accept(model)
     config = SamplerConfig(int(num_warmup), int(num_samples), int(num_chains), method,
                            float(target_accept_prob), int(max_tree_depth), bool(dense_mass),
-                           bool(progress), bool(forward_mode))
+                           bool(progress), bool(forward_mode), bool(precondition))
+    if method == "parallel":
+        limit_malloc_mmap_threshold()
     key = as_key(rng_key)
     k_chains, k_sign = jax.random.split(jax.random.fold_in(key, 0))
     compiled = _compiled(model, config, data)
@@ -274,7 +413,8 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
 def sample_batch(model: LagModel, datas: Sequence[ModelData], *, rng_key: Any,
                  num_warmup: int = 300, num_samples: int = 300,
                  target_accept_prob: float | None = None, max_tree_depth: int = 10,
-                 dense_mass: bool = True, forward_mode: bool | None = None
+                 dense_mass: bool = True, forward_mode: bool | None = None,
+                 precondition: bool | None = None
                  ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """One NUTS chain for each of many data sets of the same shapes (SBC, coverage studies).
 
@@ -283,6 +423,7 @@ def sample_batch(model: LagModel, datas: Sequence[ModelData], *, rng_key: Any,
     alternatives were slower: a vmapped batch builds its NUTS trees in lockstep and evaluates
     both branches of every ``cond`` (3.4× slower for 10 fits of the 2-parameter GRB 090510
     model), and ``lax.map`` over the chains inside one jit ran 2× slower than this loop.
+    The settings are those of :func:`sample` (``precondition`` included).
 
     Returns
     -------
@@ -295,11 +436,13 @@ def sample_batch(model: LagModel, datas: Sequence[ModelData], *, rng_key: Any,
     datas = list(datas)
     if forward_mode is None:
         forward_mode = sum(1 if s.size is None else s.size for s in model.sites) == 1
+    if precondition is None:
+        precondition = default_precondition(model)
     if target_accept_prob is None:
         target_accept_prob = default_target_accept(model)
     config = SamplerConfig(int(num_warmup), int(num_samples), 1, "sequential",
                            float(target_accept_prob), int(max_tree_depth), bool(dense_mass),
-                           False, bool(forward_mode))
+                           False, bool(forward_mode), bool(precondition))
     key = as_key(rng_key)
     k_chains, k_sign = jax.random.split(jax.random.fold_in(key, 0))
     compiled = _compiled(model, config, datas[0])
