@@ -9,7 +9,7 @@ from bayeslag.cli._common import CLIError, csv_list, print_json, seed, set_host_
 
 __all__ = ["register", "run"]
 
-_PARTS = ("degeneracy", "misspecification", "discrimination", "real")
+_PARTS = ("degeneracy", "misspecification", "discrimination", "template", "real")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,8 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("intrinsic", help="what source-intrinsic lags do to a lag analysis: "
                        "degeneracy, misspecification, discrimination (simulated sources)")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--parts", default=",".join(_PARTS[:3]),
-                   help=f"comma list of {', '.join(_PARTS)} (default: the first three; 'real' "
+    p.add_argument("--parts", default=",".join(_PARTS[:4]),
+                   help=f"comma list of {', '.join(_PARTS)} (default: all but 'real', which "
                         "needs --data)")
     p.add_argument("--quick", action="store_true", help="short chains, one realisation")
     p.add_argument("--data", metavar="DIR", default=os.environ.get("BAYESLAG_DATA_DIR"),

@@ -191,10 +191,18 @@ def function_interpolant(neg2_log_likelihood: Any, mu_lo: float, mu_hi: float, *
     step = 1e-7 * (mu_hi - mu_lo)
 
     def evaluate(mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pts = np.concatenate([mus, mus - step, mus + step])
-        vals = np.asarray(neg2_log_likelihood(pts), dtype=np.float64)
+        # fixed-size calls (3 × 64 points): a jitted function compiles once per shape
         n = mus.size
-        return vals[:n], (vals[2 * n:] - vals[n:2 * n]) / (2.0 * step)
+        size = -(-n // _CHUNK) * _CHUNK
+        padded = np.concatenate([mus, np.full(size - n, mus[-1])])
+        vals, slopes = [], []
+        for k in range(0, size, _CHUNK):
+            m = padded[k:k + _CHUNK]
+            v = np.asarray(neg2_log_likelihood(np.concatenate([m, m - step, m + step])),
+                           dtype=np.float64)
+            vals.append(v[:_CHUNK])
+            slopes.append((v[2 * _CHUNK:] - v[_CHUNK:2 * _CHUNK]) / (2.0 * step))
+        return np.concatenate(vals)[:n], np.concatenate(slopes)[:n]
 
     return _refine(evaluate, mu_lo, mu_hi, tol, tol_far, focus, num_start)
 

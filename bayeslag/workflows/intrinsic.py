@@ -21,6 +21,12 @@ Three parts, each a sub-folder with ``results.json``, ``results.md``, figures an
     realisations (λ = 34.62 s/TeV, Λ = E_P), ln B(JP vs card) for the paper's other cards from
     the λ-only model (quadrature) and from the hierarchical model (bridge sampling from NUTS),
     for the AGN, the GRBs and all four sources.
+``template``
+    Template uncertainty marginalised: boosted GRB 090510 (600 photons over 0.1–31 GeV, so the
+    low-energy photons that define the profile and the high-energy ones that carry the lag are
+    fitted together) with a JP lag λ0, fitted with the card's profile held fixed, with every
+    pulse parameter sampled (``kind = "sampled"``) and with a flexible profile (24 Gaussian
+    basis functions with GP log heights, ``kind = "flexible"``): λ's interval in each.
 ``real``
     The real photons of the real-data issue (``bayeslag real``): PKS 2155-304 (the H.E.S.S. DR1
     runs, IRF likelihood, one τ for all runs), GRB 090510 and GRB 080916C (Fermi-LAT, cards
@@ -46,7 +52,7 @@ from bayeslag.likelihood import EventData
 
 __all__ = ["PARTS", "run_intrinsic"]
 
-PARTS = ("degeneracy", "misspecification", "discrimination", "real")
+PARTS = ("degeneracy", "misspecification", "discrimination", "template", "real")
 SOURCES = ("grb090510_lat", "grb190114c_magic", "mkn501_magic2005", "pks2155_hess2006")
 SUBSETS = {"agn": ("mkn501_magic2005", "pks2155_hess2006"),
            "grb": ("grb090510_lat", "grb190114c_magic"), "all": SOURCES}
@@ -307,6 +313,38 @@ def _pair(card: str, names: Sequence[str], evs: list[EventData], prior: Any) -> 
     return lam_model, hier_model, lam_model.data(evs), data_h
 
 
+def _template(out: Path, cfg: dict) -> dict[str, Any]:
+    from bayeslag.inference import sample, summarize
+    from bayeslag.numpyro_models import build_model
+    from bayeslag.priors import parse_priors
+
+    name = "grb090510_lat"
+    lam0 = cfg["lambda0"]
+    events = _events(cfg["seed"] + 17, [name], lam0, {}, cfg["boost"])
+    rows = []
+    for label, table in (("card profile, fixed", {}),
+                         ("pulse parameters sampled", {"template": {name: {"kind": "sampled"}}}),
+                         ("flexible profile (24 basis functions, GP)",
+                          {"template": {name: {"kind": "flexible", "num_basis": 24}}})):
+        model = build_model("JP", [name], parse_priors(table, "bayeslag intrinsic"))
+        data = model.data(events)
+        tree = sample(model, data, rng_key=cfg["seed"], num_warmup=cfg["num_warmup"],
+                      num_samples=cfg["num_samples"], num_chains=cfg["num_chains"],
+                      pointwise="source")
+        row = _row(label, model, tree, summarize(tree), lam0)
+        row["num_sampled_dims"] = int(sum(1 if s.size is None else s.size for s in model.sites))
+        rows.append(row)
+    lines = [f"GRB 090510 boosted {cfg['boost']:g}×, JP lag λ0 = {lam0:g} s/TeV injected.", "",
+             "| profile | sampled dims | λ 95 % [s/TeV] | width | λ0 inside | R̂ max | "
+             "divergences |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['fit']} | {r['num_sampled_dims']} | [{r['lambda_ci95'][0]:.3g}, "
+                     f"{r['lambda_ci95'][1]:.3g}] | {r['lambda_ci95_width']:.3g} | "
+                     f"{'yes' if r['true_inside_ci95'] else 'no'} | {r['r_hat_max']:.4f} | "
+                     f"{r['divergences']} |")
+    return {"rows": rows, "table": lines, "lambda0": lam0}
+
+
 def _real(out: Path, cfg: dict) -> dict[str, Any]:
     import dataclasses
 
@@ -344,19 +382,22 @@ def _real(out: Path, cfg: dict) -> dict[str, Any]:
     priors = {mode: parse_priors({"intrinsic": {"mode": mode}}, "bayeslag intrinsic")
               for mode in ("none", "per-source", "hierarchical")}
     rows, infos = [], {}
-    for mode, pc in priors.items():
-        model = build_model(jp, cards, pc)
-        ranges = model.mu_ranges()
-        interps = []
-        for (card, _label, sets), (lo, hi) in zip(groups, ranges, strict=True):
-            kappa = float(kappa_star(jnp.float64(card.redshift), jp))
+    models = {mode: build_model(jp, cards, pc) for mode, pc in priors.items()}
+    # one interpolant per source over the widest μ range any of the models needs
+    spans = [m.mu_ranges() for m in models.values()]
+    interps = []
+    for i, (card, _label, sets) in enumerate(groups):
+        lo = min(r[i][0] for r in spans)
+        hi = max(r[i][1] for r in spans)
+        kappa = float(kappa_star(jnp.float64(card.redshift), jp))
 
-            def neg2(mus, sets=sets, kappa=kappa):
-                return lambda_neg2_log_likelihood(sets, jp, np.asarray(mus) / kappa)
+        def neg2(mus, sets=sets, kappa=kappa):
+            return lambda_neg2_log_likelihood(sets, jp, np.asarray(mus) / kappa)
 
-            interp, info = function_interpolant(neg2, lo, hi)
-            interps.append(interp)
-            infos[f"{mode}/{card.name}"] = info
+        interp, info = function_interpolant(neg2, lo, hi)
+        interps.append(interp)
+        infos[card.name] = info
+    for mode, model in models.items():
         # the events are not needed: every source is evaluated through its interpolant
         stub = EventData(np.zeros(1), np.ones(1), np.zeros(1, dtype=bool))
         data = model.data([stub] * len(cards))._replace(interpolants=tuple(interps))
@@ -439,7 +480,8 @@ def run_intrinsic(out_dir: str | Path, *, parts: Sequence[str] = PARTS, quick: b
         folder.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         res = {"degeneracy": _degeneracy, "misspecification": _misspecification,
-               "discrimination": _discrimination, "real": _real}[part](folder, cfg)
+               "discrimination": _discrimination, "template": _template,
+               "real": _real}[part](folder, cfg)
         res["wall_s"] = round(time.perf_counter() - t0, 1)
         record = provenance(list(command) if command is not None else None,
                             {**cfg, "part": part})
