@@ -165,6 +165,8 @@ _UNIT_COST = {
     "profile-warnings": 20,
     "building": 40,
     "workflows": 25,
+    "numpyro_models": 45,
+    "simulate": 10,
     "faults-interrupt": 110,
     "faults-study": 90,
     "faults-folders": 80,

@@ -52,6 +52,7 @@ def test_fit_per_source_intrinsic_summary(tmp_path, capsys):
     assert config["intrinsic"] == "per-source" and config["likelihood"] == "auto"
 
 
+@pytest.mark.slow  # ~10 s: another NUTS compilation; the key is set by the same code path
 def test_fit_without_intrinsic_has_mode_none(tmp_path, capsys):
     """Without ``--intrinsic`` the summary says ``mode: none`` and has no τ entries."""
     batch = simulated_batch(GRB, 31, 6.0)

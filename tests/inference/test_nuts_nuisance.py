@@ -28,6 +28,7 @@ import arviz_stats as azs
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from numpyro.infer.util import log_density
 
 import bayeslag  # noqa: F401  (float64)
@@ -59,6 +60,9 @@ def test_whitening_factor_inverts_the_hessian():
                                   np.eye(2))
 
 
+# ~45 s (12 chains of a 2-D model and a 101 × 101 grid); the default run keeps the whitening
+# unit tests above, and every multi-dimensional NUTS test of the default run samples whitened
+@pytest.mark.slow
 def test_preconditioned_nuts_matches_2d_grid(grb_lag6):
     model = build_model("JP", [GRB], parse_priors(PRIORS, "test"))
     assert default_precondition(model)

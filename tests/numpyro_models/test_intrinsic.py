@@ -120,8 +120,10 @@ LAM_PRIOR = {"dist": "normal", "loc": 0.0, "scale": 50.0}
 TAUS = {GRB: 2.0, MKN: -30.0}
 
 
-@pytest.mark.parametrize(("parameterisation", "card_name"),
-                         [("aligned", "JP"), ("non-centred", "JP"), ("aligned", "JP2")])
+@pytest.mark.parametrize(("parameterisation", "card_name"), [
+    ("aligned", "JP"), ("non-centred", "JP"),
+    # ~5 s: a second order compiles everything again; the physics test covers I = 2
+    pytest.param("aligned", "JP2", marks=pytest.mark.slow)])
 def test_per_source_density_is_the_shifted_likelihood(parameterisation, card_name, grb_events,
                                                       mkn_events):
     """Per-source τ_S: the factor is Σ_S −½ L_S at the shifted μ_S, the prior terms are scipy's
@@ -348,6 +350,8 @@ def test_interpolant_dense_error_within_tolerance(grb_events, mkn_events):
     assert err.max() <= DEFAULT_TOL, err.max()
 
 
+@pytest.mark.slow  # ~8 s: 61 λ × 3 τ exact evaluations; test_fit_per_source_intrinsic_summary
+#                   (tests/cli) checks the interpolant's stated accuracy in the default run
 def test_interpolated_data_matches_the_exact_path(grb_events):
     """A per-source intrinsic model of GRB 090510 fed interpolated_data: its log-likelihood
     equals the exact path's within 1e-3 in ln L on a grid of λ at three τ (the focus region;
