@@ -155,7 +155,10 @@ def _degeneracy(out: Path, cfg: dict) -> dict[str, Any]:
     events = _events(cfg["seed"], SOURCES, 0.0, {}, cfg["boost"])
     # one population for all four with a scale 1e-3 of the smallest default: one common τ
     t_min = min(default_intrinsic_scale(load_source(s), 1) for s in SOURCES)
-    common = {"classes": {s: "agn_flare" for s in SOURCES},
+    # non-centred: with a population this narrow the aligned coordinates tie each μ_S to λ
+    # and the mean within 1e-3 of a window lag while the data pin μ_S too (a thin sheet:
+    # 232 divergences, R̂ 1.19 in 4 × 1000 draws); ε_S is then barely informed and τ_S ≈ mean
+    common = {"parameterisation": "non-centred", "classes": {s: "agn_flare" for s in SOURCES},
               "population": {"agn_flare": {"scale": {"dist": "lognormal",
                                                      "loc": math.log(1e-3 * t_min),
                                                      "scale": 0.1}}}}
