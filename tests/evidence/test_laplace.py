@@ -178,6 +178,8 @@ def grb2d():
     return model, data, q.log_evidence
 
 
+@pytest.mark.slow  # ~15 s (a 300-event fixture, the quadrature and the Laplace compilations);
+#                   the Gaussian and Gamma–Poisson cases above test the estimator in the default run
 def test_grb_two_dimensional_near_gaussian_against_quadrature(grb2d):
     """Laplace within 0.1 nat of the 2-D quadrature (module docstring: O(1/N) error, measured
     0.043 = its series term by the slow test below); the mode is interior and converged."""
