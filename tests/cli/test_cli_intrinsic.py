@@ -25,6 +25,7 @@ def _fit_args(tmp_path, path, *extra):
             "--no-progress", "--no-dashboard", "--accept-failed-diagnostics", "--json", *extra]
 
 
+@pytest.mark.slow  # ~9–17 s (a NUTS compilation); .ci/run runs it with the slow checks
 def test_fit_per_source_intrinsic_summary(tmp_path, capsys):
     """``--intrinsic per-source`` on one source: the summary's ``intrinsic`` entry holds the
     mode, the coordinates, per source tau_mean inside tau_ci95, the interpolant's accuracy
