@@ -163,16 +163,8 @@ def build_interpolant(data: EventData, source: SourceModel, order: int, mu_lo: f
     fn = _evaluator(source, order, data)
 
     def evaluate(mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # fixed-size chunks: one compilation per source shape, whatever the number of points
-        n = mus.size
-        size = -(-n // _CHUNK) * _CHUNK
-        padded = np.concatenate([mus, np.full(size - n, mus[-1])])
-        vs, gs = [], []
-        for k in range(0, size, _CHUNK):
-            v, g = fn(jnp.asarray(padded[k:k + _CHUNK]), data, source)
-            vs.append(np.asarray(v))
-            gs.append(np.asarray(g))
-        return np.concatenate(vs)[:n], np.concatenate(gs)[:n]
+        return _chunked(lambda m: tuple(np.asarray(a) for a in fn(jnp.asarray(m), data,
+                                                                    source)), mus)
 
     return _refine(evaluate, mu_lo, mu_hi, tol, tol_far, focus, num_start)
 
@@ -190,21 +182,29 @@ def function_interpolant(neg2_log_likelihood: Any, mu_lo: float, mu_hi: float, *
     """
     step = 1e-7 * (mu_hi - mu_lo)
 
+    def values_and_slopes(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        v = np.asarray(neg2_log_likelihood(np.concatenate([m, m - step, m + step])),
+                       dtype=np.float64)
+        return v[:_CHUNK], (v[2 * _CHUNK:] - v[_CHUNK:2 * _CHUNK]) / (2.0 * step)
+
     def evaluate(mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # fixed-size calls (3 × 64 points): a jitted function compiles once per shape
-        n = mus.size
-        size = -(-n // _CHUNK) * _CHUNK
-        padded = np.concatenate([mus, np.full(size - n, mus[-1])])
-        vals, slopes = [], []
-        for k in range(0, size, _CHUNK):
-            m = padded[k:k + _CHUNK]
-            v = np.asarray(neg2_log_likelihood(np.concatenate([m, m - step, m + step])),
-                           dtype=np.float64)
-            vals.append(v[:_CHUNK])
-            slopes.append((v[2 * _CHUNK:] - v[_CHUNK:2 * _CHUNK]) / (2.0 * step))
-        return np.concatenate(vals)[:n], np.concatenate(slopes)[:n]
+        return _chunked(values_and_slopes, mus)
 
     return _refine(evaluate, mu_lo, mu_hi, tol, tol_far, focus, num_start)
+
+
+def _chunked(call: Any, mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(values, slopes) of ``call`` over ``mus`` in fixed-size calls of :data:`_CHUNK` points.
+
+    One shape per call, so a jitted function compiles once whatever the number of points; the
+    last chunk is padded with its final point and the padding dropped.
+    """
+    n = mus.size
+    size = -(-n // _CHUNK) * _CHUNK
+    padded = np.concatenate([mus, np.full(size - n, mus[-1])])
+    parts = [call(padded[k:k + _CHUNK]) for k in range(0, size, _CHUNK)]
+    return (np.concatenate([p[0] for p in parts])[:n],
+            np.concatenate([p[1] for p in parts])[:n])
 
 
 def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: float,
