@@ -23,6 +23,7 @@ profile that falls back below the threshold beyond a limit gives a WARNING namin
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -40,7 +41,6 @@ from bayeslag._internal.rootfind import (
     values_and_derivatives,
 )
 from bayeslag.cards import DispersionCard, load
-from bayeslag.irf import IRFData, IRFSource, irf_profile_function
 from bayeslag.likelihood import EventData, mu_range, profile_function
 from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
@@ -60,6 +60,7 @@ __all__ = [
     "combined_profile",
     "infinite_ranges",
     "lag_limits",
+    "lag_limits_many",
     "lambda_neg2_log_likelihood",
     "lambda_result",
     "mu_grid",
@@ -142,8 +143,9 @@ def _profile_fn(data: Any, source: Any, order: int) -> Any:
     The IRF likelihood for DL3 data with an instrument response
     (:class:`bayeslag.irf.IRFData`), the likelihood of :mod:`bayeslag.likelihood` otherwise.
     """
-    if isinstance(data, IRFData):
-        return irf_profile_function(data, source, order)
+    irf = sys.modules.get("bayeslag.irf")  # imported lazily: no IRF data without it
+    if irf is not None and isinstance(data, irf.IRFData):
+        return irf.irf_profile_function(data, source, order)
     return profile_function(data, source, order)
 
 
@@ -153,7 +155,8 @@ def _card_and_model(source: Any) -> tuple[SourceCard, Any]:
     A name, a card, or an :class:`bayeslag.irf.IRFSource` (whose model carries the exposure
     and the energy dispersion).
     """
-    if isinstance(source, IRFSource):
+    irf = sys.modules.get("bayeslag.irf")
+    if irf is not None and isinstance(source, irf.IRFSource):
         return source.card, source.model
     card = load_source(source)
     return card, card.model()
@@ -520,20 +523,23 @@ class _Setup:
 
 def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
            model: DispersionCard | str, params: Mapping[str, float] | Sequence[float] | None,
-           cosmo: Cosmology, num_grid: int, span: float) -> _Setup:
+           cosmo: Cosmology, num_grid: int, span: float,
+           cards_models: Sequence[tuple[SourceCard, Any]] | None = None) -> _Setup:
     require_x64()
     card = load(model)
-    cards_models = [_card_and_model(s) for _, s in datasets]
+    if cards_models is None:
+        cards_models = [_card_and_model(s) for _, s in datasets]
     cards = [c for c, _ in cards_models]
     names = [c.name for c in cards]
     if len(set(names)) != len(names):
         raise ValueError(f"each source may appear once in a combination, got {names}")
     theta = None if params is None else card.parameter_vector(params)
-    for c in cards:  # finite, representable and nonzero, before anything is compiled
-        check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name)
-    kappas = [float(_kappa_jit(c.redshift, card, theta, cosmo)) for c in cards]
+    # finite, representable and nonzero, before anything is compiled; check_kappa's numpy
+    # quadrature is the one kappa_star jits (the same nodes), so nothing is compiled per card
+    kappas = [float(check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name))
+              for c in cards]
     datas = [d for d, _ in datasets]
-    num_events = int(sum(int(jnp.sum(d.mask)) for d in datas))
+    num_events = int(sum(np.count_nonzero(np.asarray(d.mask)) for d in datas))
     if len(datasets) == 1:
         if kappas[0] == 0.0:
             raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
@@ -656,6 +662,73 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
         inner = (float(st.grid[1]), float(st.grid[-2]))
     return _limits_record(res, st.card, st.names, st.num_events, st.kappas, cosmo.H0, inner,
                           profile=_lambda_profile(st, values), f=_lambda_function(st))
+
+
+def lag_limits_many(datasets: Sequence[tuple[EventData, SourceCard | str]],
+                    models: Sequence[DispersionCard | str],
+                    params: Mapping[str, Mapping[str, float] | Sequence[float]] | None = None,
+                    cosmo: Cosmology = DEFAULT_COSMOLOGY, *, num_grid: int = _GRID_POINTS,
+                    span: float = _GRID_SPAN) -> list[LagLimits]:
+    """:func:`lag_limits` for several cards at once, the likelihood profiled once.
+
+    One source: its profile in μ = λκ_S (scan, minimum and both crossings, searched exactly)
+    does not depend on the card, so it is computed once and every card's result is
+    ``lambda_result(profile, κ_card)`` — the same numbers as :func:`lag_limits` to rounding.
+    Several sources: the combined search in λ depends on each card's ratios κ_S/κ_S', so it is
+    made per card, exactly, by one compiled function that takes the κ_S as arguments (one
+    compilation serves every card of an order).
+
+    Parameters
+    ----------
+    datasets : sequence of (EventData, SourceCard or name)
+    models : dispersion cards or names (cards of different orders are allowed; each order is
+        profiled once)
+    params : optional mapping card name → that card's parameter values
+    cosmo, num_grid, span : as :func:`lag_limits`
+
+    Returns
+    -------
+    list of LagLimits
+        One per card, in the order of ``models``.
+    """
+    cards = [load(m) for m in models]
+    names = [c.name for c in cards]
+    if len(set(names)) != len(names):
+        raise ValueError(f"each card may appear once, got {names}")
+    params = dict(params or {})
+    unknown = sorted(set(params) - set(names))
+    if unknown:
+        raise KeyError(f"parameters given for card(s) {', '.join(unknown)} that are not among "
+                       f"the models {', '.join(names)}")
+    if len(datasets) != 1:
+        return [lag_limits(datasets, c, params.get(c.name), cosmo, num_grid=num_grid,
+                           span=span) for c in cards]
+    out = []
+    cache: dict[int, tuple[Any, Any, Any]] = {}  # order → (μ result, μ values, μ grid) in numpy
+    cards_models = [_card_and_model(s) for _, s in datasets]
+    for card in cards:
+        st = _setup(datasets, card, params.get(card.name), cosmo, num_grid, span, cards_models)
+        order = card.order
+        if order not in cache:
+            res_mu, values = _source_profile_jit(st.datas[0], st.models[0], order, st.grid)
+            cache[order] = (ProfileResult(*(np.asarray(x) for x in res_mu)),
+                            np.asarray(values), np.asarray(st.grid))
+        res_mu, values, grid = cache[order]
+        k = st.kappas[0]
+        res = _lambda_result_np(res_mu, k)
+        inner = (float(grid[1]) / k, float(grid[-2]) / k)
+        out.append(_limits_record(res, card, st.names, st.num_events, st.kappas, cosmo.H0,
+                                  inner, profile=_lambda_profile(st, values),
+                                  f=_lambda_function(st)))
+    return out
+
+
+def _lambda_result_np(res: ProfileResult, kappa: float) -> ProfileResult:
+    """:func:`lambda_result` on host numbers (no device round trips); κ ≠ 0."""
+    a, b = res.x_low / kappa, res.x_high / kappa
+    return ProfileResult(x_min=res.x_min / kappa, f_min=res.f_min,
+                         x_low=b if kappa < 0 else a, x_high=a if kappa < 0 else b,
+                         curvature=res.curvature * kappa ** 2, at_edge=res.at_edge)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ themselves whenever their inputs are concrete (not traced by ``jax.jit``/``grad`
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
@@ -126,8 +127,12 @@ def efunc(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY) -> jax.Array:
     return jnp.sqrt(cosmo.Om0 * (1.0 + z) ** 3 + cosmo.Ode0)
 
 
+@functools.lru_cache(maxsize=16)
 def _gauss_legendre(num_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    # cached (an eigenvalue problem per call otherwise); read-only so no caller can change it
     x, w = np.polynomial.legendre.leggauss(num_nodes)
+    x.setflags(write=False)
+    w.setflags(write=False)
     return x, w
 
 
@@ -459,7 +464,16 @@ def lambda_from_scale(scale_gev: float | jax.Array, order: int, H0: float = 73.0
 
 
 def scale_from_lambda(lam: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:
-    """Λ = (H0 |λ|)^(-1/I) [GeV] for a lag parameter λ [s TeV^-I]; λ = 0 gives +inf."""
+    """Λ = (H0 |λ|)^(-1/I) [GeV] for a lag parameter λ [s TeV^-I]; λ = 0 gives +inf.
+
+    Concrete (not traced) input is computed in numpy and returned as a numpy value (the same
+    float64 formula, without a device round trip); traced input stays in JAX.
+    """
+    if _concrete(lam, H0):
+        with np.errstate(divide="ignore"):
+            rate = np.asarray(H0, dtype=np.float64) / MPC_KM
+            lam_abs = np.abs(np.asarray(lam, dtype=np.float64))
+            return (rate * lam_abs) ** (-1.0 / order) / _TEV_PER_GEV
     lam = jnp.abs(jnp.asarray(lam, dtype=jnp.float64))
     with np.errstate(divide="ignore"):
         scale_tev = (hubble_rate(H0) * lam) ** (-1.0 / order)

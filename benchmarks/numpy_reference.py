@@ -47,14 +47,16 @@ H0 = 73, Ωm = 0.315).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import integrate, optimize, special
 
-from bayeslag.cards import load as load_card
-from bayeslag.sources import (
+_T_IMPORT = time.perf_counter()
+from bayeslag.cards import load as load_card  # noqa: E402  (timed: it imports JAX)
+from bayeslag.sources import (  # noqa: E402
     AsymmetricGaussianPulses,
     GaussianPulses,
     PowerLaw,
@@ -62,6 +64,10 @@ from bayeslag.sources import (
     PowerLawDecay,
     load_source,
 )
+
+#: Seconds this process spent importing bayeslag's cards and sources (which import JAX, a
+#: cost a plain NumPy/SciPy analysis would not pay; bench_cli.py reports it separately).
+BAYESLAG_IMPORT_S = time.perf_counter() - _T_IMPORT
 
 DELTA_95 = 3.84
 GRID_POINTS = 65
@@ -509,11 +515,49 @@ def _self_check(seed: int = 7, boost: float = 1.0) -> int:  # pragma: no cover -
     return 0 if worst_lim < 1e-8 and worst_min < 1e-5 else 1
 
 
+def _file_run(path: str, source: str, models: Sequence[str], mu_trick: bool) -> int:
+    """Six cards' limits on one event file, as a whole NumPy/SciPy analysis (bench_cli.py).
+
+    Reads TIME [s] and ENERGY [TeV] of the EVENTS table with astropy, builds the likelihood,
+    computes κ_* by quadrature and the limits per card (or μ once with ``mu_trick``), and
+    prints one JSON object with the limits and the timings of each step [s].
+    """  # pragma: no cover - a script
+    import json
+
+    start = time.perf_counter()
+    from astropy.io import fits
+
+    with fits.open(path) as hdul:
+        table = hdul["EVENTS"].data
+        t = np.asarray(table["TIME"], dtype=np.float64)
+        e = np.asarray(table["ENERGY"], dtype=np.float64)
+    read = time.perf_counter()
+    like = SourceLikelihood(source, t, e, order=1)
+    z = like.redshift
+    kappas = {m: {like.name: kappa_star(z, m)} for m in models}
+    res = card_limits([like], models, kappas, mu_trick=mu_trick, combine=False)
+    done = time.perf_counter()
+    out = {"bayeslag_import_s": BAYESLAG_IMPORT_S, "read_s": read - start,
+           "compute_s": done - read, "num_events": int(t.size), "mu_trick": mu_trick,
+           "limits": {m: [r.x_min, r.x_low, r.x_high]
+                      for m, r in res["per_source"][like.name].items()}}
+    print(json.dumps(out))
+    return 0
+
+
 if __name__ == "__main__":  # pragma: no cover
     import argparse
 
-    parser = argparse.ArgumentParser(description="check numpy_reference against lag_limits")
+    parser = argparse.ArgumentParser(description="check numpy_reference against lag_limits, "
+                                     "or (--events) run the six-card analysis of one file")
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--boost", type=float, default=1.0)
+    parser.add_argument("--events", help="an event file (FITS): limits for --models")
+    parser.add_argument("--source", help="the source card of --events")
+    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--mu-trick", action="store_true",
+                        help="profile μ once and divide by κ (else one λ fit per card)")
     a = parser.parse_args()
+    if a.events:
+        raise SystemExit(_file_run(a.events, a.source, a.models.split(","), a.mu_trick))
     raise SystemExit(_self_check(a.seed, a.boost))

@@ -34,6 +34,11 @@ MODELS_DIR = REPO_ROOT / "models"
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 DATA_DIR = Path(os.environ.get("BAYESLAG_DATA_DIR", REPO_ROOT.parent / "shared" / "data"))
 
+# The CLI's persistent compilation cache stays off in the suite (in-process main() calls and
+# the subprocesses that inherit this), so that tests write nothing into the user's cache
+# folder and every run compiles what it tests; tests/cli/test_compilation_cache.py turns it on.
+os.environ.setdefault("BAYESLAG_NO_CACHE", "1")
+
 GRB = "grb090510_lat"
 GRB19 = "grb190114c_magic"
 MKN = "mkn501_magic2005"
@@ -135,6 +140,7 @@ _UNITS = (
     ("notebooks/test_notebooks.py::test_notebook_executes[posterior]", "notebook-posterior"),
     ("cli/test_cli.py", "limits"),
     ("cli/test_cli_golden.py", "limits"),
+    ("cli/test_cli_limits_many.py", "limits"),
     ("likelihood/test_profile_warnings.py", "profile-warnings"),
     ("likelihood/", "limits"),
     ("cli/test_cli_fit.py", "nuts"),

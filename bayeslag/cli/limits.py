@@ -18,14 +18,19 @@ from bayeslag.cli._common import (
 )
 from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
-__all__ = ["print_notes", "profile_csv", "register", "run"]
+__all__ = ["card_params", "model_cards", "print_notes", "profile_csv", "register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``limits`` sub-command."""
     p = sub.add_parser("limits", help="frequentist λ_min and 95 %% limits (the paper's method)")
-    p.add_argument("--model", required=True, metavar="NAME|CARD.toml")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    p.add_argument("--model", required=True, action="append", metavar="NAME|CARD.toml[,...]",
+                   help="dispersion card(s): a name or a card file; several as a comma list "
+                   "(--model JP,SpaM,RekaP,CInd,DSR1,DSR2) or repeated; one source is profiled "
+                   "once in μ = λκ for all of them")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="a card parameter's value; with several cards it applies to every card "
+                   "that has the parameter")
     add_event_options(p)
     add_selection_options(p)
     p.add_argument("--profile-out", metavar="PATH", default=None,
@@ -79,23 +84,73 @@ def print_notes(notes: Any, indent: str = "  ") -> None:
 def run(args: argparse.Namespace) -> int:
     """Profile the likelihood and print λ_min, the 3.84 limits and the limits on Λ."""
     from bayeslag._internal.jsonio import atomic_write_text
-    from bayeslag.frequentist import ProfileError, lag_limits
+    from bayeslag.frequentist import ProfileError, lag_limits, lag_limits_many
 
     if args.profile_out is not None:
         check_outputs([args.profile_out], args.overwrite, "--profile-out")
+    cards = model_cards(args.model)
+    if args.profile_out is not None and len(cards) > 1:
+        raise CLIError("--profile-out writes the profile of one card; give one --model")
     pairs = event_source_pairs(args, select=apply_selection_args)
-    card = card_for_order(args.model, None)
+    given = params(args.param)
     try:
-        result = lag_limits(pairs, card, params=params(args.param) or None,
-                            cosmo=cosmology(args))
+        if len(cards) == 1:
+            results = [lag_limits(pairs, cards[0], params=given or None,
+                                  cosmo=cosmology(args))]
+        else:
+            results = lag_limits_many(pairs, cards, params=card_params(cards, given),
+                                      cosmo=cosmology(args))
     except ProfileError as exc:
         raise CLIError(str(exc)) from None
     if args.profile_out is not None:
-        atomic_write_text(args.profile_out, profile_csv(result))
-    out = result.to_dict()
+        atomic_write_text(args.profile_out, profile_csv(results[0]))
     if args.json:
-        print_json(out)
+        dicts = [r.to_dict() for r in results]
+        print_json(dicts[0] if len(cards) == 1 else dicts)
         return 0
+    for result in results:
+        _print_result(result)
+    if args.profile_out is not None:
+        print(f"  wrote {args.profile_out}")
+    return 0
+
+
+def model_cards(items: list[str]) -> list[Any]:
+    """The cards of the ``--model`` options: names or card files, comma lists allowed.
+
+    An item that is an existing file is one card even if its name holds a comma.
+    """
+    from pathlib import Path
+
+    names: list[str] = []
+    for item in items:
+        if Path(item).is_file():
+            names.append(item)
+        else:
+            parts = [p.strip() for p in item.split(",")]
+            if any(not p for p in parts):
+                raise CLIError(f"--model {item!r}: an empty name in the comma list")
+            names += parts
+    cards = [card_for_order(n, None) for n in names]
+    seen: dict[str, str] = {}
+    for n, c in zip(names, cards, strict=True):
+        if c.name in seen:
+            raise CLIError(f"--model: card '{c.name}' given twice ({seen[c.name]!r}, {n!r})")
+        seen[c.name] = n
+    return cards
+
+
+def card_params(cards: list[Any], given: dict[str, float]) -> dict[str, dict[str, float]]:
+    """``--param`` values split by card: each card gets the parameters it has."""
+    out = {c.name: {k: v for k, v in given.items() if k in c.parameters} for c in cards}
+    unused = sorted(k for k in given if not any(k in c.parameters for c in cards))
+    if unused:
+        raise CLIError(f"--param {', '.join(unused)}: no card among "
+                       f"{', '.join(c.name for c in cards)} has such a parameter")
+    return {k: v for k, v in out.items() if v}
+
+
+def _print_result(result: Any) -> None:
     print(f"model {result.model} (order {result.order}), sources: {', '.join(result.sources)}, "
           f"{result.num_events} events, H0 = {result.H0:g}")
     print(f"  lambda_min      = {_fmt(result.lambda_min)} s/TeV^{result.order}")
@@ -108,6 +163,3 @@ def run(args: argparse.Namespace) -> int:
     if len(result.crossings) > 2:
         print(f"  crossings of L_min + 3.84: {', '.join(f'{c:.6g}' for c in result.crossings)}")
     print_notes(result.notes)
-    if args.profile_out is not None:
-        print(f"  wrote {args.profile_out}")
-    return 0

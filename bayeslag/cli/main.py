@@ -75,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     except PackageNotFoundError:  # pragma: no cover - running from a bare checkout
         ver = "unknown"
     parser.add_argument("--version", action="version", version=f"bayeslag {ver}")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="do not use the persistent compilation cache (default: on, in "
+                        "$BAYESLAG_CACHE_DIR or ~/.cache/bayeslag/jax; BAYESLAG_NO_CACHE=1 "
+                        "turns it off too)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in COMMANDS:
         module.register(sub)
@@ -101,6 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        if not args.no_cache:
+            from bayeslag._internal.cache import enable_compilation_cache
+
+            args.cache_dir = enable_compilation_cache()
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(args.command)
             return args.run_command(args)
