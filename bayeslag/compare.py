@@ -263,8 +263,8 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
         Source-intrinsic lags in every card's model (overrides the prior file's mode); each
         card's τ_S posterior is recorded in ``config["intrinsic_tau"]``.
     likelihood : {"auto", "exact", "interpolated"}
-        ``auto``: the μ interpolant of each source's likelihood for models with intrinsic lags
-        (:func:`bayeslag.numpyro_models.interpolated_data`), exact otherwise.
+        ``auto``: the μ interpolant of each source's likelihood wherever the card parameters
+        are fixed (:func:`bayeslag.numpyro_models.prepared_data`), exact otherwise.
     """
     from bayeslag.evidence import jeffreys_reading, savage_dickey
     from bayeslag.inference import grid_posterior, sample
@@ -426,14 +426,9 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
 
 def _prepared(model: Any, data: Any, likelihood: str) -> Any:
     """The data with the μ interpolant where ``likelihood`` asks for it (see compare_models)."""
-    from bayeslag.numpyro_models import interpolated_data
+    from bayeslag.numpyro_models import prepared_data
 
-    if likelihood not in ("auto", "exact", "interpolated"):
-        raise ValueError(f"likelihood must be auto, exact or interpolated, got {likelihood!r}")
-    if likelihood == "exact" or model.parameter_sites or (
-            likelihood == "auto" and not model.has_intrinsic):
-        return data
-    return interpolated_data(model, data)[0]
+    return prepared_data(model, data, likelihood)[0]
 
 
 def _target_accept(model: Any) -> float | None:

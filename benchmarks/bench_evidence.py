@@ -46,10 +46,10 @@ import bayeslag  # noqa: E402
 from bayeslag.evidence import log_evidence  # noqa: E402
 from bayeslag.inference import sample  # noqa: E402
 from bayeslag.likelihood import EventData  # noqa: E402
-from bayeslag.numpyro_models import build_model  # noqa: E402
+from bayeslag.numpyro_models import build_model, prepared_data  # noqa: E402
 from bayeslag.priors import parse_priors  # noqa: E402
 from bayeslag.simulate import simulate  # noqa: E402
-from bayeslag.sources import available_sources  # noqa: E402
+from bayeslag.study import PAPER_SOURCES  # noqa: E402
 
 PAPER_CARDS = ["JP", "SpaM", "RekaP", "CInd", "DSR1", "DSR2"]
 NUISANCE_PRIORS = {
@@ -83,6 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-live", type=int, default=500)
     parser.add_argument("--num-proposal", type=int, default=None,
                         help="bridge proposal draws (default: as many as iteration draws)")
+    parser.add_argument("--likelihood", default="auto",
+                        choices=("auto", "exact", "interpolated"),
+                        help="bayeslag.numpyro_models.prepared_data: the μ interpolant of "
+                        "each source (auto: where the card parameters and profiles are fixed) "
+                        "or the exact likelihood")
     parser.add_argument("--output", type=Path,
                         default=Path(__file__).resolve().parent / "results" / "evidence.json")
     args = parser.parse_args(argv)
@@ -93,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                "bayeslag": bayeslag.__version__, "jax_backend": jax.default_backend(),
                "devices": jax.local_device_count(), "load_average_before": load_average()}
     print(json.dumps(machine), flush=True)
-    names = available_sources()
+    names = sorted(PAPER_SOURCES)  # the four paper cards (not the 63-pulse data card)
     events = []
     for i, name in enumerate(names):
         b = simulate(args.seed + i, name, "JP", args.lag, boost=args.boost)
@@ -106,8 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.argv[1:] if argv is None else argv), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "machine": machine, "sources": names, "events": counts, "boost": args.boost,
         "lag": args.lag, "seed": args.seed, "nuisance_priors": NUISANCE_PRIORS,
-        "targets": {"quadrature_s_per_card": 0.1, "bridge_s_beyond_nuts": 2.0,
-                    "nested_s": 60.0}, "complete": False, "results": rows}
+        "likelihood": args.likelihood,
+        "targets": {"quadrature_s_per_card": 0.02, "bridge_s_beyond_nuts": 2.0,
+                    "nested_s": 20.0}, "complete": False, "results": rows}
     args.output.parent.mkdir(parents=True, exist_ok=True)
 
     def record(row):
@@ -121,12 +127,16 @@ def main(argv: list[str] | None = None) -> int:
         if case == "lambda" and "quadrature" in args.methods:
             for card in args.cards:
                 model = build_model(card, names, priors)
-                data = model.data(events)
+                t0 = time.perf_counter()
+                data, info = prepared_data(model, model.data(events), args.likelihood)
+                t_interp = time.perf_counter() - t0
                 load0 = load_average()
                 first, t_first = _timed(log_evidence, model, data)
                 warm = [_timed(log_evidence, model, data)[1]
                         for _ in range(max(args.repeats, 1))]
                 record({"case": case, "method": "quadrature", "card": card,
+                        "likelihood": "exact" if info is None else "interpolated",
+                        "interpolant_s": round(t_interp, 3),
                         "log_evidence": first.log_evidence,
                         "log_evidence_error": first.log_evidence_error,
                         "converged": first.details["converged"],
@@ -137,7 +147,10 @@ def main(argv: list[str] | None = None) -> int:
                         "compile_s": round(t_first - min(warm), 2),
                         "load_average_before": load0})
         model = build_model("JP", names, priors)
-        data = model.data(events)
+        t0 = time.perf_counter()
+        data, info = prepared_data(model, model.data(events), args.likelihood)
+        t_interp = time.perf_counter() - t0
+        kind = "exact" if info is None else "interpolated"
         if "bridge" in args.methods:
             load0 = load_average()
             dt, t_nuts = _timed(
@@ -150,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
             warm = [_timed(log_evidence, model, data, "bridge", posterior=dt, rng_key=2 + k,
                            num_proposal=args.num_proposal)[1]
                     for k in range(max(args.repeats - 1, 1))]
-            record({"case": case, "method": "bridge", "card": "JP",
+            record({"case": case, "method": "bridge", "card": "JP", "likelihood": kind,
+                    "interpolant_s": round(t_interp, 3),
                     "log_evidence": first.log_evidence,
                     "log_evidence_error": first.log_evidence_error,
                     "iterations": first.details["iterations"],
@@ -167,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                                     num_live=args.num_live)
             second, t_second = _timed(log_evidence, model, data, "nested", rng_key=2,
                                       num_live=args.num_live)
-            record({"case": case, "method": "nested", "card": "JP",
+            record({"case": case, "method": "nested", "card": "JP", "likelihood": kind,
+                    "interpolant_s": round(t_interp, 3),
                     "log_evidence": [first.log_evidence, second.log_evidence],
                     "log_evidence_error": [first.log_evidence_error,
                                            second.log_evidence_error],

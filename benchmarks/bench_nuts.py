@@ -73,7 +73,7 @@ from _machine import cpu_model, load_average  # noqa: E402  (benchmarks/ is on s
 import bayeslag  # noqa: E402
 from bayeslag.inference import sample, summarize  # noqa: E402
 from bayeslag.likelihood import EventData  # noqa: E402
-from bayeslag.numpyro_models import build_model  # noqa: E402
+from bayeslag.numpyro_models import build_model, prepared_data  # noqa: E402
 from bayeslag.priors import parse_priors  # noqa: E402
 from bayeslag.simulate import simulate  # noqa: E402
 from bayeslag.study import PAPER_SOURCES  # noqa: E402
@@ -156,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="calls of the lambda case; the first includes the compilation")
     parser.add_argument("--nuisance-repeats", type=int, default=1,
                         help="calls of the nuisance and hierarchical cases")
+    parser.add_argument("--likelihood", default="auto", choices=("auto", "exact",
+                                                                 "interpolated"),
+                        help="bayeslag.numpyro_models.prepared_data: the μ interpolant of "
+                        "each source (auto: where the card parameters and profiles are fixed) "
+                        "or the exact likelihood")
     parser.add_argument("--no-precondition", action="store_true",
                         help="sample without the Hessian whitening (for comparison)")
     parser.add_argument("--output", type=Path,
@@ -187,7 +192,12 @@ def main(argv: list[str] | None = None) -> int:
         load_before = load_average()
         priors = parse_priors(CASES[case], "bench_nuts.py")
         model = build_model("JP", names, priors)
-        data = model.data(events)
+        t0 = time.perf_counter()
+        data, interp_info = prepared_data(model, model.data(events), args.likelihood)
+        interpolant_s = time.perf_counter() - t0  # with the compilation of its scans
+        t0 = time.perf_counter()
+        prepared_data(model, model.data(events), args.likelihood)
+        interpolant_warm_s = time.perf_counter() - t0
         repeats = max(args.repeats if case == "lambda" else args.nuisance_repeats, 1)
         _COMPILE["s"] = 0.0
         first = _timed(model, data, args.seed, args)
@@ -206,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
         at_max = dt["sample_stats"]["reached_max_treedepth"].values
         row = {
             "case": case,
+            "likelihood": "exact" if interp_info is None else "interpolated",
+            "interpolant_s": round(interpolant_s, 3),
+            "interpolant_warm_s": round(interpolant_warm_s, 3),
+            "interpolant": interp_info,
             "precondition": json.loads(dt.attrs["sampler"]).get("precondition"),
             "num_sampled_dims": sum(1 if s.size is None else s.size for s in model.sites),
             "sites": list(summary["r_hat"]),
@@ -244,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         "lag": args.lag, "seed": args.seed, "num_warmup": args.num_warmup,
         "num_samples": args.num_samples, "num_chains": args.num_chains,
         "chain_method": args.chain_method, "repeats": args.repeats,
+        "likelihood": args.likelihood,
         "nuisance_repeats": args.nuisance_repeats, "machine": machine, "results": results,
         "nuisance_priors": NUISANCE_PRIORS,
         "priors": {case: CASES[case] for case in args.cases},

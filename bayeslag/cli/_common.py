@@ -252,8 +252,9 @@ def add_intrinsic_options(p: argparse.ArgumentParser) -> None:
                         "(Intrinsic lags); overrides the prior file's [intrinsic] mode")
     p.add_argument("--likelihood", choices=("auto", "exact", "interpolated"), default="auto",
                    help="auto (default): the exact-to-1e-3 interpolant of each source's "
-                        "likelihood in mu for models with intrinsic lags and fixed "
-                        "profiles, exact otherwise")
+                        "likelihood in mu wherever the card parameters are fixed and the "
+                        "source's profile is (lambda-only and intrinsic-lag models), exact "
+                        "otherwise")
 
 
 class _OrderedAppend(argparse.Action):

@@ -64,9 +64,17 @@ from bayeslag.numpyro_models.fields import (
     nuisance_fields,
 )
 from bayeslag.numpyro_models.grid_functions import lambda_fgh_function, lambda_grid_function
-from bayeslag.numpyro_models.model import LagModel, build_model, interpolated_data, model_data
+from bayeslag.numpyro_models.model import (
+    LIKELIHOODS,
+    LagModel,
+    build_model,
+    interpolated_data,
+    model_data,
+    prepared_data,
+)
 
 __all__ = [
+    "LIKELIHOODS",
     "LagModel",
     "ModelData",
     "build_model",
@@ -77,4 +85,5 @@ __all__ = [
     "lambda_grid_function",
     "model_data",
     "nuisance_fields",
+    "prepared_data",
 ]

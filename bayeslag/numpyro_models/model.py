@@ -881,6 +881,50 @@ def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_
     return data._replace(interpolants=tuple(out)), infos
 
 
+#: The choices of how a model's likelihood is evaluated (:func:`prepared_data`).
+LIKELIHOODS = ("auto", "exact", "interpolated")
+
+
+def prepared_data(model: LagModel, data: ModelData, likelihood: str = "auto", *,
+                  tol: float = DEFAULT_TOL) -> tuple[ModelData, list[dict[str, Any]] | None]:
+    """The data to sample: with the μ interpolant of L_S where ``likelihood`` asks for it.
+
+    Every source whose likelihood depends on the sampled values only through its total lag
+    μ_S = λκ_S + μ_int,S (no sampled nuisance field, no flexible profile) can be evaluated on
+    the interpolant of :func:`interpolated_data` (error ≤ ``tol`` in −2 ln L near the minimum,
+    checked at every node interval), which makes a gradient cost microseconds instead of a
+    pass over the events. The exact per-event likelihood stays in use for the pointwise
+    (per-event) log-likelihood and for sources that do not qualify.
+
+    Parameters
+    ----------
+    likelihood : {"auto", "exact", "interpolated"}
+        ``auto``: the interpolant wherever the card parameters are fixed (κ_S fixed) and at
+        least one source qualifies — λ-only models as well as intrinsic-lag models; the exact
+        likelihood otherwise. ``interpolated`` forces it (an error where κ_S is sampled);
+        ``exact`` never uses it.
+
+    Returns
+    -------
+    data, info
+        The data (with ``interpolants`` set, or unchanged) and the per-source interpolant
+        info (None when exact).
+    """
+    if likelihood not in LIKELIHOODS:
+        raise ValueError(f"likelihood must be one of {', '.join(LIKELIHOODS)}, got "
+                         f"{likelihood!r}")
+    if likelihood == "exact":
+        return data, None
+    if model.parameter_sites:
+        if likelihood == "interpolated":
+            raise ValueError("--likelihood interpolated needs the card parameters fixed (the "
+                             "interpolant is of L_S(μ) at fixed κ_S)")
+        return data, None
+    if likelihood == "auto" and all(model._exact):
+        return data, None
+    return interpolated_data(model, data, tol=tol)
+
+
 def _padded(interp: Any) -> Any:
     x = np.asarray(interp.nodes)
     y = np.asarray(interp.values)

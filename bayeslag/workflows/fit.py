@@ -30,35 +30,22 @@ __all__ = ["cards_fingerprint", "data_fingerprint", "intrinsic_summary", "merge_
 #: posterior narrows towards small population scales (measured on the four boosted sources:
 #: 2 divergences in 4 × 1000 draws at 0.9, README "Intrinsic lags")
 HIERARCHICAL_TARGET_ACCEPT = 0.95
-LIKELIHOODS = ("auto", "exact", "interpolated")
 
 
 def prepare_data(lag_model: Any, data: Any, likelihood: str = "auto") -> tuple[Any, Any]:
     """The model's data with the μ interpolant where ``likelihood`` asks for it.
 
-    ``auto``: the interpolant of L_S(μ) (:func:`bayeslag.numpyro_models.interpolated_data`)
-    for models with intrinsic lags whose card parameters are fixed (sources with sampled
-    nuisance fields or a flexible profile stay exact), the exact likelihood otherwise;
-    ``interpolated`` forces it (an error where it cannot apply); ``exact`` never uses it.
+    Same as :func:`bayeslag.numpyro_models.prepared_data` (``auto``: the interpolant of
+    L_S(μ) wherever the card parameters are fixed, λ-only and intrinsic-lag models alike).
 
     Returns
     -------
     data, info
         The data to sample and the per-source interpolant info (None when exact).
     """
-    from bayeslag.numpyro_models import interpolated_data
+    from bayeslag.numpyro_models import prepared_data
 
-    if likelihood not in LIKELIHOODS:
-        raise ValueError(f"likelihood must be one of {', '.join(LIKELIHOODS)}, got "
-                         f"{likelihood!r}")
-    use = likelihood == "interpolated" or (
-        likelihood == "auto" and lag_model.has_intrinsic and not lag_model.parameter_sites)
-    if not use:
-        return data, None
-    if lag_model.parameter_sites:
-        raise ValueError("--likelihood interpolated needs the card parameters fixed (the "
-                         "interpolant is of L_S(μ) at fixed κ_S)")
-    return interpolated_data(lag_model, data)
+    return prepared_data(lag_model, data, likelihood)
 
 
 def intrinsic_summary(lag_model: Any, tree: Any, interp_info: Any = None) -> dict[str, Any]:

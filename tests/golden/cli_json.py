@@ -64,10 +64,13 @@ CASES: list[tuple[str, list[str]]] = [
                  "JP", "--num-warmup", "150", "--num-samples", "150", "--num-chains", "2",
                  "--chain-method", "sequential",
                  "--seed", "2", "--no-progress", "--no-dashboard",
-                 "--accept-failed-diagnostics", "--out", "{tmp}/fit", "--json"]),
+                 "--accept-failed-diagnostics", "--out", "{tmp}/fit", "--json",
+                 # the exact path the golden output was made with (issue 15 made the μ
+                 # interpolant the default; tests/numpyro_models/test_lambda_interpolated.py)
+                 "--likelihood", "exact"]),
     ("compare_grb", ["compare", "--events", "{tmp}/grb.fits", "--source", "grb090510_lat",
                      "--models", "JP,DSR2,nolag", "--evidence", "quadrature", "--out",
-                     "{tmp}/cmp", "--json"]),
+                     "{tmp}/cmp", "--json", "--likelihood", "exact"]),
 ]
 if HESS_RUNS:
     CASES.append(("events_hess_on_region",

@@ -1,0 +1,89 @@
+"""λ-only models on the μ interpolant of L_S (issue 15): the same posterior and ln Z as exact.
+
+The λ-only likelihood of a source depends on λ only through μ = λκ_S, so
+:func:`bayeslag.numpyro_models.prepared_data` (``likelihood="auto"``) evaluates it on the
+interpolant of :func:`interpolated_data`: error ≤ DEFAULT_TOL = 1e-3 in −2 ln L near the
+minimum (checked on every node interval when it is built; dense checks in test_intrinsic.py).
+That bounds the error of ln L by 5e-4 where the posterior lives, hence of ln Z and of any
+posterior expectation by a factor e^±5e-4 — far below Monte Carlo errors.
+
+References: the exact path of the same model (the per-event likelihood, itself checked against
+brute force and the NumPy reference), by deterministic quadrature (agreement within 1e-3 in
+ln Z: the bound above with margin for the tails where the interpolant's error is allowed to
+grow) and by NUTS and bridge sampling with seeds 3 and 5 (4-σ Monte Carlo bounds: false-failure
+rate ≈ 6e-5 per comparison).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import bayeslag  # noqa: F401  (float64)
+from bayeslag.evidence import log_evidence
+from bayeslag.inference import sample
+from bayeslag.numpyro_models import build_model, prepared_data
+from bayeslag.numpyro_models.interpolant import DEFAULT_TOL
+from bayeslag.priors import parse_priors
+
+from conftest import FAST_NUTS, GRB, GRB19, NSIG, simulated_events
+
+
+@pytest.fixture(scope="module")
+def two_sources():
+    return [simulated_events(GRB, 31, 6.0), simulated_events(GRB19, 31, 6.0)]
+
+
+@pytest.mark.parametrize("card", ["JP", "DSR2"])
+def test_quadrature_evidence_equal_exact(two_sources, card):
+    model = build_model(card, [GRB, GRB19])
+    exact = model.data(two_sources)
+    fast, infos = prepared_data(model, exact)
+    assert fast.interpolants is not None and all(i is not None for i in infos)
+    assert all(i["max_error"] <= DEFAULT_TOL for i in infos)
+    z_exact = log_evidence(model, exact)
+    z_fast = log_evidence(model, fast)
+    assert abs(z_fast.log_evidence - z_exact.log_evidence) <= 1e-3, (
+        z_fast.log_evidence, z_exact.log_evidence)
+
+
+def test_nuts_and_bridge_equal_exact(grb_lag6):
+    """Same posterior mean and sd of λ (4 σ of the combined MCSE) and ln Z (bridge)."""
+    model = build_model("JP", [GRB])
+    exact = model.data([grb_lag6])
+    fast, _ = prepared_data(model, exact, "interpolated")
+    runs = {}
+    for label, data in (("exact", exact), ("fast", fast)):
+        tree = sample(model, data, rng_key=3, pointwise="source", **FAST_NUTS)
+        lam = np.asarray(tree["posterior"]["lam"]).reshape(-1)
+        z = log_evidence(model, data, "bridge", posterior=tree, rng_key=5)
+        runs[label] = (lam, z)
+    (le, ze), (lf, zf) = runs["exact"], runs["fast"]
+    # MCSE of the mean from the draws' spread (ESS ≥ 100 of 200 draws seen: use 50 to be safe)
+    se = math.hypot(le.std(), lf.std()) / math.sqrt(50)
+    assert abs(le.mean() - lf.mean()) <= NSIG * se
+    assert lf.std() == pytest.approx(le.std(), rel=0.35)  # sd of a sd with ESS 50: ~10 %
+    err = math.hypot(ze.log_evidence_error, zf.log_evidence_error)
+    assert abs(ze.log_evidence - zf.log_evidence) <= NSIG * err + 1e-3
+
+
+def test_auto_policy():
+    """auto interpolates λ-only and fixed-profile sources; sampled κ_S or nuisances stay
+    exact; exact never interpolates; interpolated refuses a sampled card parameter."""
+    data_events = [simulated_events(GRB, 31, 6.0)]
+    model = build_model("JP", [GRB])
+    data = model.data(data_events)
+    assert prepared_data(model, data, "exact") == (data, None)
+    sampled = build_model("DSR", [GRB], parse_priors(
+        {"parameters": {"eta3": {"dist": "uniform", "low": 0.0, "high": 2.0}}}, "test"))
+    assert prepared_data(sampled, sampled.data(data_events))[1] is None
+    with pytest.raises(ValueError, match="card parameters fixed"):
+        prepared_data(sampled, sampled.data(data_events), "interpolated")
+    nuisance = build_model("JP", [GRB], parse_priors(
+        {"nuisance": {GRB: {"spectrum.index": {"dist": "normal", "loc": 1.6,
+                                               "scale": 0.2}}}}, "test"))
+    assert prepared_data(nuisance, nuisance.data(data_events))[1] is None
+    with pytest.raises(ValueError, match="likelihood must be one of"):
+        prepared_data(model, data, "fast")
