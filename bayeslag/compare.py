@@ -307,14 +307,12 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
                         sources=[s.name for s in sources], evidence={}, config=config)
     notes: list[str] = []
     timings: dict[str, float] = {}
-    built = {}
+    built = _prepared_models(cards, sources, priors, cosmo, events, likelihood)
     for name, card in cards.items():
         if card is None:
             result.evidence[(name, "exact")] = _nolag_evidence(events, sources, cosmo)
             continue
-        model = build_model(card, sources, priors, cosmo=cosmo)
-        data = _prepared(model, model.data(events), likelihood)
-        built[name] = (model, data)
+        model, data = built[name]
         posterior = None
         if "bridge" in methods or not model.is_lambda_only:
             t0 = time.perf_counter()
@@ -385,6 +383,8 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
     rows = []
     for label, prior in [(f"{lam_prior.describe()} (configured)", lam_prior), *alts]:
         zs = {}
+        alt_built = None if prior is lam_prior else _prepared_models(
+            cards, sources, priors.with_lambda(prior), cosmo, events, likelihood)
         for name, card in cards.items():
             if card is None:
                 zs[name] = ("exact", result.evidence[(name, "exact")])
@@ -393,8 +393,7 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
                 method = result.best_method(name)
                 zs[name] = (method, result.evidence[(name, method)])
                 continue
-            model = build_model(card, sources, priors.with_lambda(prior), cosmo=cosmo)
-            data = _prepared(model, model.data(events), likelihood)
+            model, data = alt_built[name]
             if _quadrature_applies(model):
                 method, posterior = "quadrature", None
             else:
@@ -424,11 +423,21 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
     return result
 
 
-def _prepared(model: Any, data: Any, likelihood: str) -> Any:
-    """The data with the μ interpolant where ``likelihood`` asks for it (see compare_models)."""
-    from bayeslag.numpyro_models import prepared_data
+def _prepared_models(cards: Mapping[str, Any], sources: Any, priors: Any, cosmo: Any,
+                     events: Any, likelihood: str) -> dict[str, tuple[Any, Any]]:
+    """Every card's model and its data, each source's μ interpolant built once.
 
-    return prepared_data(model, data, likelihood)[0]
+    One interpolant per source serves all the cards
+    (:func:`bayeslag.numpyro_models.prepared_data_many`; see compare_models).
+    """
+    from bayeslag.numpyro_models import build_model, prepared_data_many
+
+    models = {name: build_model(card, sources, priors, cosmo=cosmo)
+              for name, card in cards.items() if card is not None}
+    prepared = prepared_data_many(list(models.values()),
+                                  [m.data(events) for m in models.values()], likelihood)
+    return {name: (model, data) for (name, model), (data, _) in
+            zip(models.items(), prepared, strict=True)}
 
 
 def _target_accept(model: Any) -> float | None:

@@ -187,6 +187,17 @@ def part_a(seed: int, repeats: int, numpy_repeats: int) -> dict:
                 res_bl = {m: fq.lag_limits([(data, MKN)], m) for m in MODELS}
             six.append(tm.wall)
         row["bayeslag_lag_limits_six_cards"] = _best(six)
+        # the six cards in one call (issue 15): lag_limits_many, one μ profile for all
+        fq.lag_limits_many([(data, MKN)], MODELS)
+        many = []
+        for _ in range(repeats):
+            with Timer() as tm:
+                res_many = fq.lag_limits_many([(data, MKN)], MODELS)
+            many.append(tm.wall)
+        row["bayeslag_lag_limits_many_six_cards"] = _best(many)
+        row["agreement_lag_limits_many_vs_lag_limits"] = max(
+            abs(getattr(r, k) - getattr(res_bl[r.model], k)) / abs(getattr(res_bl[r.model], k))
+            for r in res_many for k in ("lambda_min", "lambda_lim_low", "lambda_lim_high"))
 
         # bayeslag inner piece: one jitted μ profile for the six cards
         model = card.model()
@@ -249,7 +260,10 @@ def part_a(seed: int, repeats: int, numpy_repeats: int) -> dict:
         b_once = row["bayeslag_mu_profile_six_cards"]["best_s"]
         n_naive = row["numpy_per_card"]["best_s"]
         n_trick = row["numpy_mu_trick"]["best_s"]
+        b_many = row["bayeslag_lag_limits_many_six_cards"]["best_s"]
         row["speedup"] = {
+            "numpy_per_card_vs_bayeslag_lag_limits_many": round(n_naive / b_many, 1),
+            "numpy_mu_trick_vs_bayeslag_lag_limits_many": round(n_trick / b_many, 1),
             "per_card_vs_per_card": round(n_naive / b_six, 1),
             "mu_once_vs_mu_once": round(n_trick / b_once, 1),
             "numpy_per_card_vs_bayeslag_mu_once": round(n_naive / b_once, 1),

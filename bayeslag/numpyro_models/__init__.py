@@ -71,6 +71,7 @@ from bayeslag.numpyro_models.model import (
     interpolated_data,
     model_data,
     prepared_data,
+    prepared_data_many,
 )
 
 __all__ = [
@@ -86,4 +87,5 @@ __all__ = [
     "model_data",
     "nuisance_fields",
     "prepared_data",
+    "prepared_data_many",
 ]

@@ -845,7 +845,8 @@ def build_model(dispersion_card: DispersionCard | str | Path,
 _MODELS: dict[Any, LagModel] = {}
 
 
-def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_TOL
+def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_TOL,
+                      ranges: Sequence[tuple[float, float]] | None = None
                       ) -> tuple[ModelData, list[dict[str, Any] | None]]:
     """The model's data with an interpolant of L_S(μ) for every source whose likelihood allows.
 
@@ -856,6 +857,9 @@ def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_
     (beyond the range, on the interpolant's wall) so that data sets of the same event shapes
     mostly share one compiled sampler.
 
+    ``ranges`` (per source, [s TeV^-I]) replaces :meth:`LagModel.mu_ranges` — a wider range
+    serves every model whose own range it contains (:func:`prepared_data_many`).
+
     Returns
     -------
     data : ModelData
@@ -863,7 +867,7 @@ def interpolated_data(model: LagModel, data: ModelData, *, tol: float = DEFAULT_
     info : list
         Per source the interpolant's ``info`` dict (nodes, largest midpoint error) or None.
     """
-    ranges = model.mu_ranges()
+    ranges = model.mu_ranges() if ranges is None else list(ranges)
     out, infos = [], []
     models = model.source_models({})
     for i, events in enumerate(data.events):
@@ -910,19 +914,65 @@ def prepared_data(model: LagModel, data: ModelData, likelihood: str = "auto", *,
         The data (with ``interpolants`` set, or unchanged) and the per-source interpolant
         info (None when exact).
     """
+    if not _interpolation_wanted(model, likelihood):
+        return data, None
+    return interpolated_data(model, data, tol=tol)
+
+
+def prepared_data_many(models: Sequence[LagModel], datas: Sequence[ModelData],
+                       likelihood: str = "auto", *, tol: float = DEFAULT_TOL
+                       ) -> list[tuple[ModelData, list[dict[str, Any]] | None]]:
+    """:func:`prepared_data` for several models (the cards of a comparison), interpolants shared.
+
+    For models of the same sources and source priors each source's interpolant is built once.
+    L_S(μ) of a source with everything but the lags fixed does not depend on the card, only
+    the μ range each card's λ prior reaches does; so one interpolant per source over the union
+    of the models' ranges serves them all (the accuracy check holds on every interval of it).
+    Models whose card parameters are sampled, or that the policy leaves exact, get their data
+    unchanged. The models must share their sources, order and source priors (else each is
+    prepared on its own).
+    """
+    plans = [(m, d, _interpolation_wanted(m, likelihood)) for m, d in zip(models, datas,
+                                                                           strict=True)]
+    wanted = [(m, d) for m, d, w in plans if w]
+    out: dict[int, tuple[ModelData, Any]] = {}
+    if wanted:
+        first = wanted[0][0]
+        key = (first.source_names, first.order, first._exact,
+               repr(first.priors.nuisance), repr(first.priors.templates))
+        same = all((m.source_names, m.order, m._exact, repr(m.priors.nuisance),
+                    repr(m.priors.templates)) == key for m, _ in wanted)
+        if same and len(wanted) > 1:
+            spans = [m.mu_ranges() for m, _ in wanted]
+            union = [(min(r[i][0] for r in spans), max(r[i][1] for r in spans))
+                     for i in range(len(first.source_names))]
+            shared, infos = interpolated_data(first, wanted[0][1], tol=tol, ranges=union)
+            for m, d in wanted:
+                out[id(m)] = (d._replace(interpolants=shared.interpolants), infos)
+    result = []
+    for m, d, w in plans:
+        if not w:
+            result.append((d, None))
+        elif id(m) in out:
+            result.append(out[id(m)])
+        else:
+            result.append(interpolated_data(m, d, tol=tol))
+    return result
+
+
+def _interpolation_wanted(model: LagModel, likelihood: str) -> bool:
+    """The policy of :func:`prepared_data` (errors for what cannot apply)."""
     if likelihood not in LIKELIHOODS:
         raise ValueError(f"likelihood must be one of {', '.join(LIKELIHOODS)}, got "
                          f"{likelihood!r}")
     if likelihood == "exact":
-        return data, None
+        return False
     if model.parameter_sites:
         if likelihood == "interpolated":
             raise ValueError("--likelihood interpolated needs the card parameters fixed (the "
                              "interpolant is of L_S(μ) at fixed κ_S)")
-        return data, None
-    if likelihood == "auto" and all(model._exact):
-        return data, None
-    return interpolated_data(model, data, tol=tol)
+        return False
+    return not (likelihood == "auto" and all(model._exact))
 
 
 def _padded(interp: Any) -> Any:

@@ -54,12 +54,15 @@ def test_second_command_reuses_the_cache(tmp_path):
     (no new entry) and prints the same numbers; ``--no-cache`` writes nothing."""
     cache = tmp_path / "cache"
     env = _env(BAYESLAG_CACHE_DIR=str(cache))
-    events = tmp_path / "g.fits"
+    from bayeslag.events import write_events
+
+    from conftest import GRB, simulated_batch
+
+    events = write_events(simulated_batch(GRB, 3).event_list(0), tmp_path / "g.fits")
     cmd = [sys.executable, "-m", "bayeslag.cli"]
-    subprocess.run([*cmd, "--no-cache", "simulate", "--source", "grb090510_lat", "--model",
-                    "JP", "--lag", "0", "--seed", "3", "--out", str(events)], env=env,
+    subprocess.run([*cmd, "--no-cache", "kappa", "--model", "JP", "--z", "1"], env=env,
                    check=True, capture_output=True, timeout=300)
-    assert not cache.exists()
+    assert not cache.exists()  # --no-cache: nothing written
     limits = [*cmd, "limits", "--events", str(events), "--source", "grb090510_lat", "--model",
               "JP,DSR2", "--json"]
     first = subprocess.run(limits, env=env, capture_output=True, text=True, timeout=300)

@@ -32,7 +32,9 @@ def test_notebook_is_paired(name):
         f"`jupytext --to ipynb notebooks/{name}.py -o notebooks/{name}.ipynb`")
 
 
-@pytest.mark.parametrize("name", ["posterior", "compare"])
+# the compare notebook takes ~50 s of one worker (its kernel compiles every estimator): slow,
+# run by .ci/run, so that the default run stays inside 5 minutes on two cores
+@pytest.mark.parametrize("name", ["posterior", pytest.param("compare", marks=pytest.mark.slow)])
 def test_notebook_executes(name, tmp_path, monkeypatch):
     from nbclient import NotebookClient
 

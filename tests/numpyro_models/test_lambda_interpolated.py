@@ -36,7 +36,7 @@ def two_sources():
     return [simulated_events(GRB, 31, 6.0), simulated_events(GRB19, 31, 6.0)]
 
 
-@pytest.mark.parametrize("card", ["JP", "DSR2"])
+@pytest.mark.parametrize("card", ["JP", pytest.param("DSR2", marks=pytest.mark.slow)])
 def test_quadrature_evidence_equal_exact(two_sources, card):
     model = build_model(card, [GRB, GRB19])
     exact = model.data(two_sources)
@@ -49,6 +49,7 @@ def test_quadrature_evidence_equal_exact(two_sources, card):
         z_fast.log_evidence, z_exact.log_evidence)
 
 
+@pytest.mark.slow  # ~10 s of NUTS and bridge twice; run by .ci/run
 def test_nuts_and_bridge_equal_exact(grb_lag6):
     """Same posterior mean and sd of λ (4 σ of the combined MCSE) and ln Z (bridge)."""
     model = build_model("JP", [GRB])
@@ -87,3 +88,22 @@ def test_auto_policy():
     assert prepared_data(nuisance, nuisance.data(data_events))[1] is None
     with pytest.raises(ValueError, match="likelihood must be one of"):
         prepared_data(model, data, "fast")
+
+
+@pytest.mark.slow  # ~24 s (three cards, exact and shared quadrature); run by .ci/run
+def test_cards_share_one_interpolant_per_source(two_sources):
+    """prepared_data_many: one interpolant per source over the union of the cards' μ ranges,
+    serving every card; ln Z by quadrature as on each card's own interpolant (1e-3)."""
+    from bayeslag.numpyro_models import prepared_data_many
+
+    cards = ["JP", "DSR1", "DSR2"]
+    models = [build_model(c, [GRB, GRB19]) for c in cards]
+    shared = prepared_data_many(models, [m.data(two_sources) for m in models])
+    first = shared[0][0].interpolants
+    assert all(d.interpolants is first for d, _ in shared)
+    for m, (d, infos) in zip(models, shared, strict=True):
+        for (lo, hi), info in zip(m.mu_ranges(), infos, strict=True):
+            a, b = info["mu_range"]
+            assert a <= lo and hi <= b  # covers this card's range
+        own, _ = prepared_data(m, m.data(two_sources))
+        assert abs(log_evidence(m, d).log_evidence - log_evidence(m, own).log_evidence) <= 1e-3
