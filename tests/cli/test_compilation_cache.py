@@ -10,6 +10,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 _PROBE = ("from bayeslag._internal.cache import enable_compilation_cache as e; import jax; "
           "p = e(); print(p, jax.config.jax_compilation_cache_dir)")
 
@@ -49,6 +51,7 @@ def test_uncreatable_folder_runs_without_cache(tmp_path):
     assert out.returncode == 0 and out.stdout.split() == ["None", "None"]
 
 
+@pytest.mark.slow  # ~10 s of subprocesses (a cold and a warm limits); run by .ci/run
 def test_second_command_reuses_the_cache(tmp_path):
     """Two identical ``limits`` processes: the first writes entries, the second reads them
     (no new entry) and prints the same numbers; ``--no-cache`` writes nothing."""

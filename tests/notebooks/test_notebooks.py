@@ -32,9 +32,11 @@ def test_notebook_is_paired(name):
         f"`jupytext --to ipynb notebooks/{name}.py -o notebooks/{name}.ipynb`")
 
 
-# the compare notebook takes ~50 s of one worker (its kernel compiles every estimator): slow,
-# run by .ci/run, so that the default run stays inside 5 minutes on two cores
-@pytest.mark.parametrize("name", ["posterior", pytest.param("compare", marks=pytest.mark.slow)])
+# executing a notebook takes 19 s (posterior) and ~50 s (compare) of one worker: its kernel
+# compiles every estimator afresh; slow, run by .ci/run, so that the default run stays inside
+# 5 minutes on two cores (test_notebook_is_paired still checks them in the default run)
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["posterior", "compare"])
 def test_notebook_executes(name, tmp_path, monkeypatch):
     from nbclient import NotebookClient
 

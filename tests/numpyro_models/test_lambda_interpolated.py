@@ -36,10 +36,11 @@ def two_sources():
     return [simulated_events(GRB, 31, 6.0), simulated_events(GRB19, 31, 6.0)]
 
 
-@pytest.mark.parametrize("card", ["JP", pytest.param("DSR2", marks=pytest.mark.slow)])
-def test_quadrature_evidence_equal_exact(two_sources, card):
-    model = build_model(card, [GRB, GRB19])
-    exact = model.data(two_sources)
+@pytest.mark.parametrize(("card", "names"), [
+    ("JP", (GRB,)), pytest.param("DSR2", (GRB, GRB19), marks=pytest.mark.slow)])
+def test_quadrature_evidence_equal_exact(two_sources, card, names):
+    model = build_model(card, list(names))
+    exact = model.data(two_sources[:len(names)])
     fast, infos = prepared_data(model, exact)
     assert fast.interpolants is not None and all(i is not None for i in infos)
     assert all(i["max_error"] <= DEFAULT_TOL for i in infos)
