@@ -524,7 +524,8 @@ class _Setup:
 def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
            model: DispersionCard | str, params: Mapping[str, float] | Sequence[float] | None,
            cosmo: Cosmology, num_grid: int, span: float,
-           cards_models: Sequence[tuple[SourceCard, Any]] | None = None) -> _Setup:
+           cards_models: Sequence[tuple[SourceCard, Any]] | None = None,
+           grid: jax.Array | None = None) -> _Setup:
     require_x64()
     card = load(model)
     if cards_models is None:
@@ -543,7 +544,8 @@ def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
     if len(datasets) == 1:
         if kappas[0] == 0.0:
             raise ValueError(f"κ_*(z={cards[0].redshift}) = 0 for {card.name}: no constraint")
-        grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
+        if grid is None:
+            grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
     else:
         grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
     return _Setup(card, names, kappas, [m for _, m in cards_models], datas, grid, num_events)
@@ -706,9 +708,13 @@ def lag_limits_many(datasets: Sequence[tuple[EventData, SourceCard | str]],
     out = []
     cache: dict[int, tuple[Any, Any, Any]] = {}  # order → (μ result, μ values, μ grid) in numpy
     cards_models = [_card_and_model(s) for _, s in datasets]
+    grids: dict[int, jax.Array] = {}  # order → the μ grid (card-independent)
     for card in cards:
-        st = _setup(datasets, card, params.get(card.name), cosmo, num_grid, span, cards_models)
         order = card.order
+        if order not in grids:
+            grids[order] = mu_grid(cards_models[0][0], order, num=num_grid, span=span)
+        st = _setup(datasets, card, params.get(card.name), cosmo, num_grid, span, cards_models,
+                    grids[order])
         if order not in cache:
             res_mu, values = _source_profile_jit(st.datas[0], st.models[0], order, st.grid)
             cache[order] = (ProfileResult(*(np.asarray(x) for x in res_mu)),

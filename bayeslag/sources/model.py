@@ -173,7 +173,18 @@ class SourceCard:
         return _SPECTRUM_KIND_OF[type(self.spectrum)]
 
     def model(self) -> SourceModel:
-        """The card as a :class:`SourceModel` pytree of float64 arrays."""
+        """The card as a :class:`SourceModel` pytree of float64 arrays.
+
+        Built once per card and kept (the card is frozen and the arrays immutable, so every
+        caller may share it; building it costs ~2 ms of device transfers).
+        """
+        cached = self.__dict__.get("_model")
+        if cached is None:
+            cached = self._build_model()
+            object.__setattr__(self, "_model", cached)
+        return cached
+
+    def _build_model(self) -> SourceModel:
         return SourceModel(
             template=as_arrays(self.template),
             spectrum=as_arrays(self.spectrum),
