@@ -33,7 +33,16 @@ import numpy as np
 from bayeslag.likelihood import EventData, profile_function
 from bayeslag.sources import SourceModel
 
-__all__ = ["MuInterpolant", "build_interpolant", "function_interpolant", "interpolant_value"]
+__all__ = ["InterpolantError", "MuInterpolant", "build_interpolant", "function_interpolant",
+           "interpolant_value"]
+
+
+class InterpolantError(ValueError):
+    """The μ interpolant cannot be built on the requested range.
+
+    The likelihood is infinite on too much of it, or it would need too many nodes: use the
+    exact likelihood there (``likelihood="auto"`` does).
+    """
 
 #: Tolerance in −2 ln L near the minimum (within ``focus``): 1e-3, i.e. 5e-4 in ln L, far below
 #: the Monte Carlo error of any posterior quantile or evidence estimate.
@@ -210,7 +219,7 @@ def _chunked(call: Any, mus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: float,
             focus: float, num_start: int) -> tuple[MuInterpolant, dict[str, Any]]:
     if not (np.isfinite(mu_lo) and np.isfinite(mu_hi) and mu_hi > mu_lo):
-        raise ValueError(f"interpolant range must be finite with mu_hi > mu_lo, got "
+        raise InterpolantError(f"interpolant range must be finite with mu_hi > mu_lo, got "
                          f"[{mu_lo}, {mu_hi}]")
     x = np.linspace(mu_lo, mu_hi, num_start)
     y, d = evaluate(x)
@@ -218,7 +227,7 @@ def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: floa
     if not finite.all():
         # keep the contiguous finite stretch around the minimum; beyond it the likelihood is 0
         if not finite.any():
-            raise ValueError(f"the likelihood is infinite on the whole range [{mu_lo:g}, "
+            raise InterpolantError(f"the likelihood is infinite on the whole range [{mu_lo:g}, "
                              f"{mu_hi:g}] s TeV^-I")
         best = int(np.nanargmin(np.where(finite, y, np.inf)))
         lo = best
@@ -229,7 +238,7 @@ def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: floa
             hi += 1
         x, y, d = x[lo:hi + 1], y[lo:hi + 1], d[lo:hi + 1]
         if x.size < 3:
-            raise ValueError("the likelihood is finite on too small a part of the range "
+            raise InterpolantError("the likelihood is finite on too small a part of the range "
                              f"[{mu_lo:g}, {mu_hi:g}] s TeV^-I to interpolate")
     rounds = 0
     err_near = err_far = 0.0
@@ -254,7 +263,7 @@ def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: floa
         if not bad.any():
             break
         if x.size + int(bad.sum()) > _MAX_NODES:
-            raise ValueError(f"the likelihood interpolant needs more than {_MAX_NODES} nodes "
+            raise InterpolantError(f"the likelihood interpolant needs more than {_MAX_NODES} nodes "
                              f"on [{mu_lo:g}, {mu_hi:g}] s TeV^-I (largest midpoint error "
                              f"{err_near:.3g}); use the exact likelihood")
         broken = ~(np.isfinite(ym) & np.isfinite(dm))
@@ -267,7 +276,7 @@ def _refine(evaluate: Any, mu_lo: float, mu_hi: float, tol: float, tol_far: floa
             lo = int(left[-1]) + 1 if left.size else 0
             hi = int(right[0]) if right.size else x.size - 1
             if hi - lo < 2:
-                raise ValueError("the likelihood is finite on too small a part of the range "
+                raise InterpolantError("the likelihood is finite on too small a part of the range "
                                  f"[{mu_lo:g}, {mu_hi:g}] s TeV^-I to interpolate")
             x, y, d = x[lo:hi + 1], y[lo:hi + 1], d[lo:hi + 1]
             continue

@@ -33,6 +33,7 @@ from bayeslag.numpyro_models.fields import (
 from bayeslag.numpyro_models.grid_functions import lambda_grid_function
 from bayeslag.numpyro_models.interpolant import (
     DEFAULT_TOL,
+    InterpolantError,
     build_interpolant,
     interpolant_value,
 )
@@ -905,8 +906,10 @@ def prepared_data(model: LagModel, data: ModelData, likelihood: str = "auto", *,
     likelihood : {"auto", "exact", "interpolated"}
         ``auto``: the interpolant wherever the card parameters are fixed (κ_S fixed) and at
         least one source qualifies — λ-only models as well as intrinsic-lag models; the exact
-        likelihood otherwise. ``interpolated`` forces it (an error where κ_S is sampled);
-        ``exact`` never uses it.
+        likelihood otherwise, and where the interpolant cannot be built on the range the
+        priors reach (:class:`~bayeslag.numpyro_models.interpolant.InterpolantError`: e.g. a
+        log-uniform prior on Λ reaching lags that push every photon out of the window).
+        ``interpolated`` forces it (an error where κ_S is sampled); ``exact`` never uses it.
 
     Returns
     -------
@@ -916,7 +919,12 @@ def prepared_data(model: LagModel, data: ModelData, likelihood: str = "auto", *,
     """
     if not _interpolation_wanted(model, likelihood):
         return data, None
-    return interpolated_data(model, data, tol=tol)
+    try:
+        return interpolated_data(model, data, tol=tol)
+    except InterpolantError:
+        if likelihood == "auto":  # a prior reaching lags the data exclude: the exact path
+            return data, None
+        raise
 
 
 def prepared_data_many(models: Sequence[LagModel], datas: Sequence[ModelData],
@@ -946,9 +954,13 @@ def prepared_data_many(models: Sequence[LagModel], datas: Sequence[ModelData],
             spans = [m.mu_ranges() for m, _ in wanted]
             union = [(min(r[i][0] for r in spans), max(r[i][1] for r in spans))
                      for i in range(len(first.source_names))]
-            shared, infos = interpolated_data(first, wanted[0][1], tol=tol, ranges=union)
-            for m, d in wanted:
-                out[id(m)] = (d._replace(interpolants=shared.interpolants), infos)
+            try:
+                shared, infos = interpolated_data(first, wanted[0][1], tol=tol, ranges=union)
+            except InterpolantError:
+                pass  # some card's range cannot be tabulated: each card on its own below
+            else:
+                for m, d in wanted:
+                    out[id(m)] = (d._replace(interpolants=shared.interpolants), infos)
     result = []
     for m, d, w in plans:
         if not w:
@@ -956,7 +968,7 @@ def prepared_data_many(models: Sequence[LagModel], datas: Sequence[ModelData],
         elif id(m) in out:
             result.append(out[id(m)])
         else:
-            result.append(interpolated_data(m, d, tol=tol))
+            result.append(prepared_data(m, d, likelihood, tol=tol))
     return result
 
 

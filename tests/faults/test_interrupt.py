@@ -84,9 +84,11 @@ def _no_partial(tmp, *names):
 
 
 def _fit(events, source, out, *extra, draws="3000"):
+    # the exact likelihood: on the μ interpolant (the default since issue 15) the fit takes
+    # less time than the interruption waits
     return ["fit", "--model", "JP", "--events", str(events), "--source", source, "--out",
             str(out), "--num-warmup", draws, "--num-samples", draws, "--num-chains", "2",
-            "--chain-method", "sequential", "--no-progress", *extra]
+            "--chain-method", "sequential", "--no-progress", "--likelihood", "exact", *extra]
 
 
 def test_ctrl_c_during_fit(big_csv, tmp_path, request):
