@@ -25,7 +25,7 @@ import bayeslag  # noqa: F401  (float64)
 from bayeslag.evidence import log_evidence
 from bayeslag.inference import sample
 from bayeslag.numpyro_models import build_model, prepared_data
-from bayeslag.numpyro_models.interpolant import DEFAULT_TOL
+from bayeslag.numpyro_models.interpolant import DEFAULT_TOL, InterpolantError
 from bayeslag.priors import parse_priors
 
 from conftest import FAST_NUTS, GRB, GRB19, NSIG, simulated_events
@@ -89,6 +89,15 @@ def test_auto_policy():
     assert prepared_data(nuisance, nuisance.data(data_events))[1] is None
     with pytest.raises(ValueError, match="likelihood must be one of"):
         prepared_data(model, data, "fast")
+    # a prior reaching lags that push every photon out of the window (Λ down to 1e10 GeV):
+    # the interpolant cannot be built there; auto falls back to exact, interpolated refuses
+    far = build_model("JP", [GRB], parse_priors(
+        {"lambda": {"dist": "loguniform_scale", "Lambda_min_GeV": 1e10,
+                    "Lambda_max_GeV": 1e25}}, "test"))
+    far_data = far.data(data_events)
+    assert prepared_data(far, far_data) == (far_data, None)
+    with pytest.raises(InterpolantError):
+        prepared_data(far, far_data, "interpolated")
 
 
 @pytest.mark.slow  # ~24 s (three cards, exact and shared quadrature); run by .ci/run
