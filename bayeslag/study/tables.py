@@ -23,7 +23,7 @@ from bayeslag.study.config import StudyConfig, StudyIncomplete
 from bayeslag.study.specs import analysis_key, kappas
 from bayeslag.study.store import chunk_layout, chunk_path, load_chunk, stored_config
 
-__all__ = ["StudyTables", "aggregate", "write_tables"]
+__all__ = ["StudyTables", "aggregate", "table_differences", "write_tables"]
 
 
 @dataclass(frozen=True)
@@ -195,3 +195,52 @@ def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") 
     npz_path = out / f"{stem}_per_realization.npz"
     atomic_savez(npz_path, tables.per_realization)
     return [csv_path, json_path, npz_path]
+
+
+def table_differences(new: Any, old: Any, *, rtol: float = 1e-4, atol: float = 1e-6,
+                      path: str = "") -> list[str]:
+    """Where two study tables (``study_summary.json`` contents) differ beyond a tolerance.
+
+    Walks both structures in parallel (dicts by key, lists by position): strings, booleans,
+    integers and None must be equal; two floats agree when |a − b| ≤ rtol · max(|a|, |b|) +
+    atol, and both NaN or equal infinities agree. A key or row present in one only is a
+    difference. For the comparison of a new run of ``bayeslag reproduce`` with the committed
+    ``results/paper`` (``benchmarks/check_paper_tables.py``): the default rtol = 1e-4 is the
+    study's stated interpolation accuracy on the limits (module :mod:`bayeslag.frequentist`,
+    ``study_limits``), atol covers quantities whose median is ~0 (ln B of one source, the
+    likelihood-ratio Δ at the injected card).
+
+    Returns
+    -------
+    list of str
+        One line per difference, ``PATH: new != old``; empty when they agree.
+    """
+    out: list[str] = []
+    if isinstance(new, dict) and isinstance(old, dict):
+        for key in sorted(set(new) | set(old), key=str):
+            where = f"{path}.{key}" if path else str(key)
+            if key not in new or key not in old:
+                out.append(f"{where}: only in {'new' if key in new else 'old'}")
+            else:
+                out += table_differences(new[key], old[key], rtol=rtol, atol=atol, path=where)
+        return out
+    if isinstance(new, list) and isinstance(old, list):
+        if len(new) != len(old):
+            return [f"{path}: {len(new)} entries != {len(old)}"]
+        for i, (a, b) in enumerate(zip(new, old, strict=True)):
+            out += table_differences(a, b, rtol=rtol, atol=atol, path=f"{path}[{i}]")
+        return out
+    if isinstance(new, bool) != isinstance(old, bool):
+        return [f"{path}: {new!r} != {old!r}"]
+    numeric = (int, float)
+    if isinstance(new, numeric) and isinstance(old, numeric) and not (
+            isinstance(new, bool) or isinstance(old, bool)) and (
+            isinstance(new, float) or isinstance(old, float)):
+        a, b = float(new), float(old)
+        if (math.isnan(a) and math.isnan(b)) or a == b:
+            return []
+        if math.isfinite(a) and math.isfinite(b) and \
+                abs(a - b) <= rtol * max(abs(a), abs(b)) + atol:
+            return []
+        return [f"{path}: {a!r} != {b!r}"]
+    return [] if new == old else [f"{path}: {new!r} != {old!r}"]
