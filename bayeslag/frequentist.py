@@ -764,10 +764,13 @@ def _as_numpy(res: ProfileResult) -> dict[str, np.ndarray]:
             "at_edge": np.asarray(res.at_edge)}
 
 
-def source_grid_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array
-                        ) -> tuple[jax.Array, jax.Array]:
-    """L_S and dL_S/dμ of one source on a μ grid (exact, forward mode). Vmappable."""
-    return values_and_derivatives(profile_function(data, source, order), grid)
+def source_grid_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array,
+                        batch_size: int | None = None) -> tuple[jax.Array, jax.Array]:
+    """L_S and dL_S/dμ of one source on a μ grid (exact, forward mode). Vmappable.
+
+    ``batch_size`` grid points are evaluated at once (:func:`values_and_derivatives`).
+    """
+    return values_and_derivatives(profile_function(data, source, order), grid, batch_size)
 
 
 def _search_interpolated(grids, values, derivs, kappas, lam_grid, delta=DELTA_95):

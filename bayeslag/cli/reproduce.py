@@ -54,7 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    " (default: the paper's AGN and GRB where present, and all)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")
     p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
-    p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (dask)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="chunks computed at once: threads of this process (local) or "
+                   "LocalCluster workers (dask); default 2")
     p.add_argument("--seed", type=seed, default=20260701)
     p.add_argument("--chunk-size", type=int, default=None,
                    help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")

@@ -19,10 +19,24 @@ __all__ = ["DaskExecutor", "LocalExecutor", "analysis_work", "grid_work", "progr
 
 
 class LocalExecutor:
-    """Executor that computes the chunks one after the other in this process."""
+    """Executor that computes the chunks in this process, ``threads`` of them at a time.
+
+    With ``threads`` > 1 the chunks run in a thread pool: XLA releases the GIL while it
+    computes, and the threads share this process's compiled functions (no second compilation,
+    unlike worker processes), so two chunks keep two cores busy where one chunk's kernels use
+    about 1.5 of them. Each chunk's numbers depend only on its own seeds, not on the order in
+    which the chunks finish; the results are handed to the caller (who writes them) one at a
+    time. At most ``2 × threads`` chunks are submitted ahead (the arguments of stage 2 are
+    loaded from disk when submitted).
+    """
+
+    def __init__(self, threads: int = 1) -> None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.threads = int(threads)
 
     def map_unordered(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
-        """Compute ``fn(*a)`` for each ``a`` of ``args``, in order.
+        """Compute ``fn(*a)`` for each ``a`` of ``args``.
 
         Parameters
         ----------
@@ -34,10 +48,35 @@ class LocalExecutor:
         Yields
         ------
         tuple of (int, object)
-            The index of the arguments in ``args`` and the result, as each call finishes.
+            The index of the arguments in ``args`` and the result, as each call finishes (in
+            order with one thread).
         """
-        for i, a in enumerate(args):
-            yield i, fn(*a)
+        if self.threads == 1:
+            for i, a in enumerate(args):
+                yield i, fn(*a)
+            return
+        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+        pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="bayeslag-chunk")
+        pending: dict[Any, int] = {}
+        todo = iter(range(len(args)))
+        try:
+            for i in todo:
+                pending[pool.submit(fn, *args[i])] = i
+                if len(pending) >= 2 * self.threads:
+                    break
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=pending.__getitem__):
+                    i = pending.pop(fut)
+                    yield i, fut.result()
+                    nxt = next(todo, None)
+                    if nxt is not None:
+                        pending[pool.submit(fn, *args[nxt])] = nxt
+        finally:
+            # on an error or Ctrl-C: start nothing new; the running chunks finish in the
+            # background (their results are discarded: nothing is written for them)
+            pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
         """No-op: a local executor holds no resources (the interface of :class:`DaskExecutor`)."""

@@ -68,6 +68,8 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
         Scheduler address (``tcp://host:port``) for ``executor="dask"``; without one a
         LocalCluster of ``n_workers`` single-threaded workers is started and closed.
     n_workers : int
+        The LocalCluster's workers (``dask`` without an address), or the chunks computed at
+        once by threads of this process (``local``; 2 keeps two cores busy).
     processes : bool
         LocalCluster workers as processes (True; each compiles its own JAX code) or threads
         in this process (False; they share this process's compiled code).
@@ -159,8 +161,8 @@ def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
         # what was moved aside or taken over is on record even if this run is killed
         atomic_write_text(timings_path, json.dumps({**timings, "runs": [
             *timings["runs"][:-1], {**run_record, "complete": False}]}, indent=2) + "\n")
-    ex: Any = LocalExecutor() if executor == "local" else DaskExecutor(address, n_workers,
-                                                                         processes)
+    ex: Any = LocalExecutor(threads=n_workers) if executor == "local" else DaskExecutor(
+        address, n_workers, processes)
     work1 = [grid_work(s) for s in todo1]
     work2 = [analysis_work(s, config) for s in todo2]
     overall = progress_bar(sum(work1) + sum(work2), "study (work)", 0, progress)
