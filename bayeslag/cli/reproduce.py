@@ -54,9 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    " (default: the paper's AGN and GRB where present, and all)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")
     p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
-    p.add_argument("--workers", type=int, default=2,
-                   help="chunks computed at once: threads of this process (local) or "
-                   "LocalCluster workers (dask); default 2")
+    p.add_argument("--workers", type=int, default=None,
+                   help="chunks computed at once: threads of this process (local; default 1, "
+                   "2 keeps both cores busy on a full run) or LocalCluster workers (dask; "
+                   "default 2)")
     p.add_argument("--seed", type=seed, default=20260701)
     p.add_argument("--chunk-size", type=int, default=None,
                    help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")
@@ -110,7 +111,9 @@ def run(args: argparse.Namespace) -> int:
                         reference_model=args.reference_model,
                         models=csv_list(args.models), sources=csv_list(args.sources),
                         seed=args.seed, chunk_size=min(chunk, realizations),
-                        executor=args.executor, address=args.address, n_workers=args.workers,
+                        executor=args.executor, address=args.address,
+                        n_workers=2 if args.workers is None else args.workers,
+                        threads=1 if args.workers is None else args.workers,
                         progress=not args.no_progress, cosmo=cosmology(args),
                         command=getattr(args, "argv", None), overwrite=args.overwrite,
                         combinations=combinations)

@@ -35,7 +35,8 @@ class LocalExecutor:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.threads = int(threads)
 
-    def map_unordered(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+    def map_unordered(self, fn: Callable, args: Sequence[tuple],
+                      kinds: Sequence[Any] | None = None) -> Iterator[tuple[int, Any]]:
         """Compute ``fn(*a)`` for each ``a`` of ``args``.
 
         Parameters
@@ -44,6 +45,10 @@ class LocalExecutor:
             The chunk function.
         args : sequence of tuple
             The positional arguments of each call.
+        kinds : sequence, optional
+            A hashable kind per call (what its compiled functions depend on: source, shapes).
+            The first call of each kind runs alone, after the calls before it, so that its
+            compilation is done once and not by two threads at the same time.
 
         Yields
         ------
@@ -59,20 +64,34 @@ class LocalExecutor:
 
         pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="bayeslag-chunk")
         pending: dict[Any, int] = {}
-        todo = iter(range(len(args)))
+        seen: set[Any] = set()
+
+        def finished(block: bool):
+            if not pending:
+                return []
+            done, _ = wait(pending, return_when=FIRST_COMPLETED) if block else (
+                [f for f in pending if f.done()], None)
+            return [(pending.pop(f), f) for f in sorted(done, key=pending.__getitem__)]
+
         try:
-            for i in todo:
+            for i in range(len(args)):
+                kind = None if kinds is None else kinds[i]
+                if kind is not None and kind not in seen:
+                    while pending:  # the first of its kind: alone, in this thread
+                        for j, fut in finished(True):
+                            yield j, fut.result()
+                    seen.add(kind)
+                    yield i, fn(*args[i])
+                    continue
                 pending[pool.submit(fn, *args[i])] = i
-                if len(pending) >= 2 * self.threads:
-                    break
+                while len(pending) >= 2 * self.threads:
+                    for j, fut in finished(True):
+                        yield j, fut.result()
+                for j, fut in finished(False):
+                    yield j, fut.result()
             while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in sorted(done, key=pending.__getitem__):
-                    i = pending.pop(fut)
-                    yield i, fut.result()
-                    nxt = next(todo, None)
-                    if nxt is not None:
-                        pending[pool.submit(fn, *args[nxt])] = nxt
+                for j, fut in finished(True):
+                    yield j, fut.result()
         finally:
             # on an error or Ctrl-C: start nothing new; the running chunks finish in the
             # background (their results are discarded: nothing is written for them)
@@ -109,8 +128,12 @@ class DaskExecutor:
         else:
             self.client = Client(address)
 
-    def map_unordered(self, fn: Callable, args: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+    def map_unordered(self, fn: Callable, args: Sequence[tuple],
+                      kinds: Sequence[Any] | None = None) -> Iterator[tuple[int, Any]]:
         """Submit ``fn(*a)`` for each ``a`` of ``args`` and yield the results as they finish.
+
+        ``kinds`` (see :meth:`LocalExecutor.map_unordered`) is accepted and not needed: each
+        worker process compiles its own functions.
 
         Parameters
         ----------

@@ -24,7 +24,7 @@ from bayeslag.physics import Cosmology
 from bayeslag.sources import load_source
 from bayeslag.study.config import INNER_BATCH, MU_SPAN
 
-__all__ = ["GRID_STEP_ELEMENTS", "chunk_events", "grid_batch", "grid_chunk", "source_mu_grid"]
+__all__ = ["chunk_events", "grid_chunk", "source_mu_grid"]
 
 
 def source_mu_grid(source: str, order: int, num: int, concentration: float) -> np.ndarray:
@@ -36,27 +36,12 @@ def source_mu_grid(source: str, order: int, num: int, concentration: float) -> n
                                  concentration))
 
 
-#: Elements (realisations × grid points × events) of one vectorised step of a stage-1 grid:
-#: few-event sources (the GRBs at standard statistics: 60–700 events) evaluate several μ points
-#: at once, which halved GRB 090510's grid time (benchmarks/README.md, issue 15); the values
-#: agree with the point-by-point scan to ~4e-12 in −2 ln L.
-GRID_STEP_ELEMENTS = 1 << 20
-
-
-def grid_batch(num_events: int, num_realisations: int = INNER_BATCH,
-               largest: int = 32) -> int:
-    """μ points per vectorised step of a stage-1 grid for arrays of ``num_events`` events."""
-    return max(1, min(largest, GRID_STEP_ELEMENTS // max(num_realisations * num_events, 1)))
-
-
 @cache
 def _grid_fn(source: str, order: int) -> Callable:
     model = load_source(source).model()
 
-    def one(d, g):
-        return source_grid_profile(d, model, order, g, grid_batch(d.time.shape[-1]))
-
-    return jax.jit(jax.vmap(one, in_axes=(0, None)))
+    return jax.jit(jax.vmap(lambda d, g: source_grid_profile(d, model, order, g),
+                            in_axes=(0, None)))
 
 
 def chunk_events(spec: Mapping[str, Any]) -> EventData:

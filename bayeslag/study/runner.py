@@ -53,7 +53,8 @@ def _note(message: str) -> None:
 
 
 def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "local",
-              address: str | None = None, n_workers: int = 2, processes: bool = True,
+              address: str | None = None, n_workers: int = 2, threads: int = 1,
+              processes: bool = True,
               progress: bool = True, log: Callable[[str], None] | None = None) -> Path:
     """Run (or resume) a study into ``out_dir``; finished chunks are never recomputed.
 
@@ -68,8 +69,10 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
         Scheduler address (``tcp://host:port``) for ``executor="dask"``; without one a
         LocalCluster of ``n_workers`` single-threaded workers is started and closed.
     n_workers : int
-        The LocalCluster's workers (``dask`` without an address), or the chunks computed at
-        once by threads of this process (``local``; 2 keeps two cores busy).
+        The LocalCluster's workers (``dask`` without an address).
+    threads : int
+        Chunks computed at once by threads of this process (``local``; 2 keeps two cores busy
+        on a full study, ~5 % faster there; 1 for compilation-dominated small runs).
     processes : bool
         LocalCluster workers as processes (True; each compiles its own JAX code) or threads
         in this process (False; they share this process's compiled code).
@@ -99,7 +102,7 @@ def run_study(config: StudyConfig, out_dir: str | Path, *, executor: str = "loca
     out.mkdir(parents=True, exist_ok=True)
     with RunLock(out, config.hash, error=StudyLocked) as lock:
         _run_locked(config, out, lock, executor=executor, address=address,
-                    n_workers=n_workers, processes=processes, progress=progress,
+                    n_workers=n_workers, threads=threads, processes=processes, progress=progress,
                     log=log or _note)
     return out
 
@@ -125,7 +128,8 @@ def _finished(out: Path, config: StudyConfig, specs: Sequence[Mapping[str, Any]]
 
 
 def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
-                address: str | None, n_workers: int, processes: bool, progress: bool,
+                address: str | None, n_workers: int, threads: int, processes: bool,
+                progress: bool,
                 log: Callable[[str], None]) -> None:
     """The run of :func:`run_study`, holding the directory's lock."""
     prepare_dir(config, out)
@@ -161,7 +165,7 @@ def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
         # what was moved aside or taken over is on record even if this run is killed
         atomic_write_text(timings_path, json.dumps({**timings, "runs": [
             *timings["runs"][:-1], {**run_record, "complete": False}]}, indent=2) + "\n")
-    ex: Any = LocalExecutor(threads=n_workers) if executor == "local" else DaskExecutor(
+    ex: Any = LocalExecutor(threads=threads) if executor == "local" else DaskExecutor(
         address, n_workers, processes)
     work1 = [grid_work(s) for s in todo1]
     work2 = [analysis_work(s, config) for s in todo2]
@@ -171,7 +175,8 @@ def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
         stage = progress_bar(sum(work1), f"1/2 simulate + likelihood grids ({len(todo1)} chunks)",
                           1, progress)
         sim_s = grid_s = 0.0
-        for i, res in ex.map_unordered(grid_chunk, [(s,) for s in todo1]):
+        kinds1 = [(s["source"], s["boost"], s["num_simulated"], s["num_kept"]) for s in todo1]
+        for i, res in ex.map_unordered(grid_chunk, [(s,) for s in todo1], kinds1):
             sim_s += float(res["seconds"][0])
             grid_s += float(res["seconds"][1])
             atomic_savez(chunk_path(out, "grid", todo1[i]["key"]),
@@ -189,7 +194,8 @@ def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
             return (spec, {s: load_chunk(chunk_path(out, "grid", k), h, layouts[k])
                            for s, k in spec["grid_keys"].items()})
 
-        for i, res in ex.map_unordered(analysis_chunk, _LazyArgs(todo2, args_of)):
+        kinds2 = [(s["statistics"], s["injection"], len(s.get("grid_keys", ()))) for s in todo2]
+        for i, res in ex.map_unordered(analysis_chunk, _LazyArgs(todo2, args_of), kinds2):
             ana_s += float(res["seconds"][0])
             atomic_savez(chunk_path(out, "analysis", todo2[i]["key"]),
                           {**res, "config_hash": np.asarray(h)})

@@ -56,7 +56,8 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
               ("standard", "boosted"), models: Sequence[str] | None = None,
               sources: Sequence[str] | None = None, seed: int = 20260701,
               chunk_size: int = 50, executor: str = "local", address: str | None = None,
-              n_workers: int = 2, progress: bool = True, cosmo: Cosmology = DEFAULT_COSMOLOGY,
+              n_workers: int = 2, threads: int = 1, progress: bool = True,
+              cosmo: Cosmology = DEFAULT_COSMOLOGY,
               injected_model: str = "JP", reference_model: str | None = None,
               injected_lambda: float | None = None,
               injected_statistics: Sequence[str] = ("boosted",),
@@ -95,19 +96,21 @@ def reproduce(out_dir: str | Path, *, realizations: int = 1000, statistics: Sequ
                        overwrite=overwrite, resume=True) as out:
         checks, files, timings, tables = _run(config, out, record, models, cosmo,
                                               executor=executor, address=address,
-                                              n_workers=n_workers, progress=progress)
+                                              n_workers=n_workers, threads=threads,
+                                              progress=progress)
     files = [str(final / Path(f).relative_to(out)) for f in files]
     return {"checks": checks, "files": files, "timings": timings, "tables": tables}
 
 
 def _run(config: StudyConfig, out: Path, record: dict[str, Any], models: Sequence[str],
          cosmo: Cosmology, *, executor: str, address: str | None, n_workers: int,
-         progress: bool) -> tuple[list[dict[str, Any]], list[str], dict[str, Any], Any]:
+         threads: int, progress: bool
+         ) -> tuple[list[dict[str, Any]], list[str], dict[str, Any], Any]:
     """The study, its tables, figures and report, written into ``out``."""
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
     run_study(config, out / "study", executor=executor, address=address,
-              n_workers=n_workers, progress=progress)
+              n_workers=n_workers, threads=threads, progress=progress)
     timings["study_s"] = round(time.perf_counter() - t0, 2)
     study_timings = out / "study" / "timings.json"
     if study_timings.exists():

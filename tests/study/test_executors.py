@@ -61,3 +61,25 @@ def test_an_error_in_a_chunk_is_raised():
             pass
     with pytest.raises(ValueError, match="threads must be >= 1"):
         LocalExecutor(threads=0)
+
+
+def test_the_first_of_each_kind_runs_alone():
+    """kinds: the first call of a kind starts only when every earlier call has finished and
+    runs with nothing beside it (its compilation is done once)."""
+    running, log, lock = [0], [], threading.Lock()
+
+    def work(i):
+        with lock:
+            running[0] += 1
+            log.append((i, running[0]))
+        time.sleep(0.01)
+        with lock:
+            running[0] -= 1
+        return i
+
+    kinds = ["a"] * 5 + ["b"] * 5
+    out = dict(LocalExecutor(threads=2).map_unordered(work, _Args(10), kinds))
+    assert out == {i: i for i in range(10)}
+    alone = dict(log)
+    assert alone[0] == 1 and alone[5] == 1  # the first "a" and the first "b" ran alone
+    assert max(n for _, n in log) == 2
