@@ -78,6 +78,7 @@ def test_nuts_matches_dense_grid_normal_prior(grb):
     assert summary["diagnostics_ok"], summary["problems"]
 
 
+@pytest.mark.slow  # ~14 s of one worker; run by .ci/run (the default run stays inside 5 min)
 def test_nuts_matches_dense_grid_loguniform_scale_prior(grb):
     """loguniform-scale prior (Λ in [1e16, 1e21] GeV, either sign): NUTS samples log10 Λ with
     the sign marginalised and draws the sign afterwards. λ quantiles and P(λ > 0) agree with

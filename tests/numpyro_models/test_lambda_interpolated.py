@@ -36,8 +36,8 @@ def two_sources():
     return [simulated_events(GRB, 31, 6.0), simulated_events(GRB19, 31, 6.0)]
 
 
-@pytest.mark.parametrize(("card", "names"), [
-    ("JP", (GRB,)), pytest.param("DSR2", (GRB, GRB19), marks=pytest.mark.slow)])
+@pytest.mark.slow  # 10–14 s each; run by .ci/run (test_auto_policy stays in the default run)
+@pytest.mark.parametrize(("card", "names"), [("JP", (GRB,)), ("DSR2", (GRB, GRB19))])
 def test_quadrature_evidence_equal_exact(two_sources, card, names):
     model = build_model(card, list(names))
     exact = model.data(two_sources[:len(names)])
