@@ -131,6 +131,7 @@ def y_conj():
     return np.random.default_rng(1).normal(0.7, 1.0, 20)
 
 
+@pytest.mark.slow  # ~14 s of one worker; run by .ci/run (the default run stays inside 5 min)
 def test_conjugate_gaussian_all_methods(y_conj):
     """θ ~ N(0.5, 2²), 20 draws y ~ N(θ, 1) (seed 1): quadrature to 1e-8, bridge (NUTS seed 2)
     and nested (2000 live points, seed 3) within 4 σ and 0.1 nat of the analytic ln Z.

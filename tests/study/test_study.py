@@ -666,6 +666,7 @@ def _exact_posterior(x: np.ndarray, f: np.ndarray, half_width: float) -> dict[st
             "log_evidence": -0.5 * f_ref + math.log(mass) - math.log(2 * half_width)}
 
 
+@pytest.mark.slow  # ~12 s of one worker; run by .ci/run (the default run stays inside 5 min)
 def test_quadrature_matches_exact_likelihood(reference):
     """The study's posterior limits and ln Z (Hermite-interpolated grids) against the exact
     likelihood (:func:`bayeslag.likelihood.profile_function`, the function the frequentist
