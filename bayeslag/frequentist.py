@@ -204,7 +204,6 @@ def _combined_value(datas, sources, kappas, order, lam):
 
 
 # One compiled function per (data shapes, source structure, order): repeated calls reuse it.
-_kappa_jit = jax.jit(kappa_star, static_argnames=("card", "num_nodes"))
 _source_profile_jit = jax.jit(_source_profile_values, static_argnums=(2,))
 _combined_profile_jit = jax.jit(_combined_profile_values, static_argnums=(3,))
 _source_scan_jit = jax.jit(_source_scan, static_argnums=(2,))
@@ -764,13 +763,10 @@ def _as_numpy(res: ProfileResult) -> dict[str, np.ndarray]:
             "at_edge": np.asarray(res.at_edge)}
 
 
-def source_grid_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array,
-                        batch_size: int | None = None) -> tuple[jax.Array, jax.Array]:
-    """L_S and dL_S/dμ of one source on a μ grid (exact, forward mode). Vmappable.
-
-    ``batch_size`` grid points are evaluated at once (:func:`values_and_derivatives`).
-    """
-    return values_and_derivatives(profile_function(data, source, order), grid, batch_size)
+def source_grid_profile(data: EventData, source: SourceModel, order: int, grid: jax.Array
+                        ) -> tuple[jax.Array, jax.Array]:
+    """L_S and dL_S/dμ of one source on a μ grid (exact, forward mode). Vmappable."""
+    return values_and_derivatives(profile_function(data, source, order), grid)
 
 
 def _search_interpolated(grids, values, derivs, kappas, lam_grid, delta=DELTA_95):

@@ -161,11 +161,10 @@ def hermite_interpolant(grid: jax.Array, values: jax.Array, derivatives: jax.Arr
     return interp
 
 
-def values_and_derivatives(f: Callable[[jax.Array], jax.Array], grid: jax.Array,
-                           batch_size: int | None = None) -> tuple[jax.Array, jax.Array]:
-    """Values and derivatives (f, f') on a grid by forward mode.
+def values_and_derivatives(f: Callable[[jax.Array], jax.Array], grid: jax.Array
+                           ) -> tuple[jax.Array, jax.Array]:
+    """Values and derivatives (f, f') on a grid by forward mode, one grid point at a time.
 
-    One grid point at a time (memory ~ one evaluation), or ``batch_size`` points at once
-    (vectorised: larger kernels where one evaluation is small, e.g. a few hundred events).
+    Memory ~ one evaluation.
     """
-    return jax.lax.map(lambda x: _value_and_derivative(f, x), grid, batch_size=batch_size)
+    return jax.lax.map(lambda x: _value_and_derivative(f, x), grid)
