@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from bayeslag.cli._common import (
@@ -55,9 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--executor", choices=("local", "dask"), default="local")
     p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
     p.add_argument("--workers", type=int, default=None,
-                   help="chunks computed at once: threads of this process (local; default 1, "
-                   "2 keeps both cores busy on a full run) or LocalCluster workers (dask; "
-                   "default 2)")
+                   help="chunks computed at once: threads of this process (local; default 2, "
+                   "or 1 on a one-core machine: two keep both cores busy) or LocalCluster "
+                   "workers (dask; default 2)")
     p.add_argument("--seed", type=seed, default=20260701)
     p.add_argument("--chunk-size", type=int, default=None,
                    help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")
@@ -113,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                         seed=args.seed, chunk_size=min(chunk, realizations),
                         executor=args.executor, address=args.address,
                         n_workers=2 if args.workers is None else args.workers,
-                        threads=1 if args.workers is None else args.workers,
+                        threads=min(2, os.cpu_count() or 1) if args.workers is None
+                        else args.workers,
                         progress=not args.no_progress, cosmo=cosmology(args),
                         command=getattr(args, "argv", None), overwrite=args.overwrite,
                         combinations=combinations)

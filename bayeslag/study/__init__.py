@@ -10,9 +10,10 @@ paper's set-up).
 Two stages, each cut into chunks that are written atomically as they finish:
 
 1. **grid** (one source × statistics × injection × block): simulate the block, then compute
-   each realisation's exact L_S(μ) = −2 ln L_S and dL_S/dμ on a fixed dense grid in
-   μ = λ κ_*(z) [s TeV^-I] (model-independent; :func:`bayeslag.frequentist.source_grid_profile`).
-   Stored: ``DIR/chunks/grid/<key>.npz`` with ``values`` and ``derivatives`` (R, n_mu) float64.
+   each realisation's exact L_S(μ) = −2 ln L_S and dL_S/dμ on the chunk's μ grid in
+   μ = λ κ_*(z) [s TeV^-I] (model-independent; :func:`bayeslag.frequentist.source_grid_profile`;
+   two stages for the boosted statistics, below). Stored: ``DIR/chunks/grid/<key>.npz`` with
+   ``grid`` (n_mu,), ``values`` and ``derivatives`` (R, n_mu) float64.
 2. **analysis** (statistics × injection × block, all sources): every card's results are derived
    from the C¹ cubic Hermite interpolants H_S of those grids, L(λ) = Σ_S H_S(λ κ_S), for each
    source and each combination (AGN = Mkn 501 + PKS 2155-304, GRB = GRB 190114C + GRB 090510,
@@ -42,17 +43,43 @@ Pass 1 evaluates L on ``quadrature_points`` uniform nodes over the prior; the re
 posterior exceeds e^-30 of its maximum (one node more on each side), joined with λ_min ± 8 ×
 the distances to the 95 % limits, gets ``quadrature_points`` new uniform nodes (pass 2). The
 density is integrated by the trapezoid rule, the CDF by the cumulative trapezoid and inverted
-linearly. The μ grids are sinh-spaced on ±4.05 × the lag that moves the highest-energy
-photons by one window (so that the default prior, ±4 × that up to rounding, lies inside), with
-65 points (concentration 8) for sources with more than 1000 observed events (the AGNs: broad
-likelihoods in μ; the grid costs ∝ events × points, and PKS 2155-304 dominates the study) and
-513 points (concentration 6) for the others (the GRBs: short, steep light curves give the
-narrowest likelihoods; GRB 190114C's template starts abruptly, so its L(μ) has many small steps
-and converges slowly). Measured interpolation errors of −2 ln L, max over the region
-L < L_min + 60 (within ±60 s/TeV of it), boosted, λ = 0 and the JP Planck lag (3 realisations
-each): PKS 2155-304 (65 points) ≤ 2.3e-3, Mkn 501 (65) ≤ 5.8e-3, GRB 090510 (513) ≤ 2.4e-4,
-GRB 190114C (513) ≤ 1.3e-2 (0.33 with 129 points at the injected lag). Posterior limits and
-ln Z against the exact likelihood: tests/study/test_study.py.
+linearly.
+
+μ grids
+-------
+Every grid spans ±4.05 × the lag that moves the highest-energy photons by one window (so that
+the default prior, ±4 × that up to rounding, lies inside); the grid costs ∝ events × points,
+and the boosted PKS 2155-304 (35 000 events × 5 pulses) dominates the study.
+
+* **standard** statistics (the cards' own few events: bumpy, often multimodal likelihoods):
+  one sinh grid, 65 points (concentration 8) for sources with more than 1000 observed events
+  (the AGNs) and 513 (concentration 6) for the others (the GRBs: short, steep light curves
+  give the narrowest likelihoods) — format 1's grids, unchanged. A coarse first stage was
+  tried there and misses dips between its nodes (standard Mkn 501: λ_min off by up to
+  8000 s/TeV in single realisations against the exact search).
+* **boosted** statistics (10× the events: smooth likelihoods) get two stages
+  (:func:`~bayeslag.study.grids.fine_nodes`): a coarse sinh grid (AGNs 21 points,
+  concentration 8; GRBs 65, concentration 6), then as many uniform nodes again over the union,
+  over the chunk's realisations, of where the coarse Hermite interpolant is below its minimum
+  + 30 (the posterior's e^-15 region; every realisation shares the chunk's grid, since the
+  compiled likelihood is ~10× faster on a grid shared across the vmapped realisations than on
+  one grid each): 42 and 130 points instead of 65 and 513.
+
+Stage 2 refines every grid of a source to one node count
+(:func:`~bayeslag.study.analysis.refine_grid`: nodes added with the interpolant's own value and
+derivative, which leaves it unchanged to 1e-12) so that one compiled analysis serves both
+statistics. Measured interpolation errors of −2 ln L against the exact likelihood, boosted, λ = 0
+and the JP Planck lag, 10 realisations each (``benchmarks/study_grid_accuracy.py``,
+benchmarks/results/study_grid_accuracy.json): inside L < L_min + 4 (what the 3.84 limits
+see) ≤ 1.0e-3 for Mkn 501, ≤ 3.4e-4 for PKS 2155-304, ≤ 1.9e-5 for the GRBs; weighted by the
+posterior density ≤ 7.4e-4, 3.0e-4, 1.8e-5. The boosted Mkn 501 realisations (of 1000, with the
+lag) whose results moved most against format 1, searched exactly
+(:func:`bayeslag.frequentist.lag_limits`, 2049 points): limits within 0.3 s/TeV (of 700–2500),
+λ_min within 2.7 s/TeV (a flat minimum: the 95 % half-widths are 80–1200 s/TeV).
+GRB 190114C's template starts abruptly, so its L(μ) jumps where a photon crosses the start;
+the interpolant misses such a jump by up to 13 in −2 ln L at L ≈ L_min + 47 (posterior
+density e^-23), with the old 513-point grid as with the new one.
+Posterior limits and ln Z against the exact likelihood: tests/study/test_study.py.
 
 Chunks, seeds and resuming
 --------------------------

@@ -28,8 +28,9 @@ name instead of hours later (or as a ``MemoryError``):
 * ``H0`` in (0, :data:`MAX_H0`] km s^-1 Mpc^-1 (1000: > 10 × any measured value; beyond it the
   Planck-scale lag and the κ_* integrals lose meaning), ``Om0`` in [0, 1];
 * ``grid_points`` in [8, :data:`MAX_GRID_POINTS`] (4097, 8 × the finest default; stage 1 costs
-  ∝ points × events), ``quadrature_points`` in [65, :data:`MAX_QUADRATURE_POINTS`] (65 537,
-  32 × the default);
+  ∝ points × events; given, it replaces the default grids by one sinh grid of that many
+  points), ``quadrature_points`` in [65, :data:`MAX_QUADRATURE_POINTS`] (65 537, 32 × the
+  default);
 * models, sources and statistics known, without duplicates, at least one model and one source.
 """
 
@@ -82,15 +83,23 @@ PAPER_COMBINATIONS = (("AGN", ("mkn501_magic2005", "pks2155_hess2006")),
                       ("GRB", ("grb190114c_magic", "grb090510_lat")))
 
 #: Bump when the chunk contents or their meaning change (part of the configuration hash).
-STUDY_FORMAT = 1
+STUDY_FORMAT = 2  # 2: two-stage μ grids (coarse + fine nodes of each chunk)
 _STATISTICS = ("standard", "boosted")
 _INJECTIONS = ("none", "injected")
 # μ grids: half-width factor × mu_range (4 is the scan range; 4.05 holds the rounded prior)
 MU_SPAN = 4.05
 LAMBDA_SPAN = 4.0
 _FEW_EVENTS = 1000  # sources with at most this many observed events get the finer μ grid
-_GRID_COARSE = (65, 8.0)
-_GRID_FINE = (513, 6.0)
+# μ grids (module doc of bayeslag.study): (coarse points, sinh concentration, fine points);
+# the fine nodes are uniform over the bracket of L_S < L_S,min + FINE_WINDOW. Standard
+# statistics keep one dense sinh grid (format 1's): their few-event likelihoods are bumpy and
+# multimodal, and a coarse first stage misses dips (measured); boosted ones get two stages.
+_GRID_STANDARD_MANY = (65, 8.0, 0)
+_GRID_STANDARD_FEW = (513, 6.0, 0)
+_GRID_BOOSTED_MANY = (21, 8.0, 21)
+_GRID_BOOSTED_FEW = (65, 6.0, 65)
+_GRID_SINGLE_CONCENTRATION = 6.0  # an explicit grid_points: one sinh grid, no second stage
+FINE_WINDOW = 30.0
 LAMBDA_GRID = (129, 8.0)  # λ scan grid of combinations (study_limits' default)
 INNER_BATCH = 25  # realisations per compiled call in stage 1 (memory ~ batch × events)
 #: The quantities of an analysis chunk, each ``"<group>/<quantity>"`` (R, M) float64.
@@ -296,7 +305,8 @@ class StudyConfig:
     H0 : float [km s^-1 Mpc^-1]
     Om0 : float
     grid_points : int or None
-        Points of every source's μ grid; None: 129 or 513 by the number of events (module doc).
+        Points of one fixed sinh μ grid for every source (no second stage); None: by the
+        statistics and the card's number of events (module doc of :mod:`bayeslag.study`).
     quadrature_points : int
         Nodes of each of the two quadrature passes.
     combinations : tuple of (name, tuple of sources) or None
@@ -466,12 +476,14 @@ class StudyConfig:
         """Every analysed data group: each source alone, then the combinations."""
         return tuple((s, (s,)) for s in self.sources) + tuple(self.combinations or ())
 
-    def grid_spec(self, source: str) -> tuple[int, float]:
-        """(points, concentration) of a source's μ grid."""
+    def grid_spec(self, source: str, statistics: str = "boosted") -> tuple[int, float, int]:
+        """(coarse points, concentration, fine points) of a source's μ grid (0: one stage)."""
         if self.grid_points is not None:
-            return int(self.grid_points), _GRID_FINE[1]
-        card = load_source(source)
-        return _GRID_FINE if card.num_events <= _FEW_EVENTS else _GRID_COARSE
+            return int(self.grid_points), _GRID_SINGLE_CONCENTRATION, 0
+        few = load_source(source).num_events <= _FEW_EVENTS
+        if statistics == "standard":
+            return _GRID_STANDARD_FEW if few else _GRID_STANDARD_MANY
+        return _GRID_BOOSTED_FEW if few else _GRID_BOOSTED_MANY
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dictionary (with the derived injected λ and the format version)."""

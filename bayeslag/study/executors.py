@@ -47,8 +47,9 @@ class LocalExecutor:
             The positional arguments of each call.
         kinds : sequence, optional
             A hashable kind per call (what its compiled functions depend on: source, shapes).
-            The first call of each kind runs alone, after the calls before it, so that its
-            compilation is done once and not by two threads at the same time.
+            No call starts while the first call of its kind runs, so that each compilation is
+            done once and not by two threads at the same time; first calls of different kinds
+            run side by side (their compilations use both cores).
 
         Yields
         ------
@@ -64,7 +65,7 @@ class LocalExecutor:
 
         pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="bayeslag-chunk")
         pending: dict[Any, int] = {}
-        seen: set[Any] = set()
+        firsts: dict[Any, Any] = {}  # kind → the future of its first call
 
         def finished(block: bool):
             if not pending:
@@ -73,17 +74,25 @@ class LocalExecutor:
                 [f for f in pending if f.done()], None)
             return [(pending.pop(f), f) for f in sorted(done, key=pending.__getitem__)]
 
+        # the first call of every kind first: their compilations run side by side
+        order = list(range(len(args)))
+        if kinds is not None:
+            seen: set[Any] = set()
+            heads = [i for i in order if not (kinds[i] in seen or seen.add(kinds[i]))]
+            head_set = set(heads)
+            order = heads + [i for i in order if i not in head_set]
         try:
-            for i in range(len(args)):
+            for i in order:
                 kind = None if kinds is None else kinds[i]
-                if kind is not None and kind not in seen:
-                    while pending:  # the first of its kind: alone, in this thread
-                        for j, fut in finished(True):
-                            yield j, fut.result()
-                    seen.add(kind)
-                    yield i, fn(*args[i])
-                    continue
-                pending[pool.submit(fn, *args[i])] = i
+                first_of_kind = firsts.get(kind)
+                while first_of_kind is not None and not first_of_kind.done():
+                    # a later call of a kind whose first call (its compilation) still runs
+                    for j, fut in finished(True):
+                        yield j, fut.result()
+                fut_i = pool.submit(fn, *args[i])
+                pending[fut_i] = i
+                if kind is not None and kind not in firsts:
+                    firsts[kind] = fut_i
                 while len(pending) >= 2 * self.threads:
                     for j, fut in finished(True):
                         yield j, fut.result()

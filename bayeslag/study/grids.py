@@ -1,8 +1,9 @@
 """Stage 1 of the study: simulate grid chunks and compute their likelihood grids.
 
-Simulate one grid chunk (:func:`chunk_events`) and compute each realization's exact
-L_S(μ) = −2 ln L_S and dL_S/dμ on the source's fixed sinh-spaced μ grid
-(:func:`source_mu_grid`, :func:`grid_chunk`).
+Simulate one grid chunk (:func:`chunk_events`) and compute each realisation's exact
+L_S(μ) = −2 ln L_S and dL_S/dμ on a two-stage μ grid (:func:`grid_chunk`): the source's
+sinh-spaced coarse grid (:func:`source_mu_grid`), then uniform nodes over the bracket of the
+realisation's own L_S < L_S,min + window (:func:`fine_nodes`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from bayeslag.physics import Cosmology
 from bayeslag.sources import load_source
 from bayeslag.study.config import INNER_BATCH, MU_SPAN
 
-__all__ = ["chunk_events", "grid_chunk", "source_mu_grid"]
+__all__ = ["chunk_events", "fine_nodes", "grid_chunk", "source_mu_grid"]
 
 
 def source_mu_grid(source: str, order: int, num: int, concentration: float) -> np.ndarray:
@@ -42,6 +43,47 @@ def _grid_fn(source: str, order: int) -> Callable:
 
     return jax.jit(jax.vmap(lambda d, g: source_grid_profile(d, model, order, g),
                             in_axes=(0, None)))
+
+
+def fine_nodes(coarse: np.ndarray, values: np.ndarray, derivatives: np.ndarray, num: int,
+               window: float, sub: int = 32) -> np.ndarray:
+    """The second-stage μ nodes of one chunk (num,) [s TeV^-I], shared by its realisations.
+
+    Each realisation's bracket is where the cubic Hermite interpolant of its coarse values and
+    derivatives, evaluated on ``sub`` points per coarse cell, is below its minimum +
+    ``window``, widened by one such point on each side; the chunk's bracket [a, b] is the
+    union of them (one grid for all realisations: the compiled likelihood is ~10× faster on a
+    grid shared across the vmapped realisations than on one grid each). The fine nodes are
+    the midpoints of ``num`` equal cells of [a, b]; a fine node closer than 1e-9 of the
+    bracket to a coarse node (a tie that would make a zero-width Hermite interval) is moved by
+    a quarter cell. Realisations without a finite value are ignored; if none has one, the
+    bracket is the whole grid.
+
+    Parameters
+    ----------
+    coarse : (n,) increasing coarse grid
+    values, derivatives : (R, n) L_S and dL_S/dμ on it
+    num : fine nodes
+    window : bracket height in −2 ln L (the study: :data:`~bayeslag.study.config.FINE_WINDOW`)
+    sub : evaluation points of the coarse interpolant per coarse cell
+    """
+    from bayeslag.study.analysis import refine_grid
+
+    n = coarse.shape[0]
+    ok = np.all(np.isfinite(values) & np.isfinite(derivatives), axis=1)
+    if not ok.any():
+        a, b = coarse[0], coarse[-1]
+    else:
+        x, v, _ = refine_grid(coarse, values[ok], derivatives[ok], (n - 1) * sub + 1)
+        inside = v <= v.min(axis=1, keepdims=True) + window
+        idx = np.arange(x.size)
+        lo = max(int(np.where(inside, idx, x.size).min()) - 1, 0)
+        hi = min(int(np.where(inside, idx, -1).max()) + 1, x.size - 1)
+        a, b = x[lo], x[hi]
+    cell = (b - a) / num
+    x = a + cell * (np.arange(num) + 0.5)
+    tie = np.min(np.abs(x[:, None] - coarse[None, :]), axis=1) < 1e-9 * (b - a)
+    return np.where(tie, x + 0.25 * cell, x)
 
 
 def chunk_events(spec: Mapping[str, Any]) -> EventData:
@@ -71,22 +113,35 @@ def grid_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
 
     Returns
     -------
-    dict with ``grid`` (n_mu,) [s TeV^-I], ``values`` and ``derivatives`` (R, n_mu) float64
-    [−2 ln L and its μ derivative], ``num_events`` (R,) and ``seconds`` (simulation, grid).
+    dict with ``grid`` (n_mu,) [s TeV^-I: the increasing coarse + fine nodes of the chunk],
+    ``values`` and ``derivatives`` (R, n_mu) float64 [−2 ln L and its μ derivative],
+    ``num_events`` (R,) and ``seconds`` (simulation, grid).
     """
     require_x64()
     t0 = time.perf_counter()
     data = chunk_events(spec)
     keep = int(spec["num_kept"])
     t1 = time.perf_counter()
-    grid = source_mu_grid(spec["source"], int(spec["order"]), int(spec["grid_points"]),
-                          float(spec["grid_concentration"]))
+    num_c = int(spec.get("coarse_points", spec["grid_points"]))
+    num_f = int(spec.get("fine_points", 0))
+    coarse = source_mu_grid(spec["source"], int(spec["order"]), num_c,
+                            float(spec["grid_concentration"]))
     fn = _grid_fn(spec["source"], int(spec["order"]))
-    g = jnp.asarray(grid)
-    values, derivs = chunked(lambda d: fn(d, g), (data,), keep,
-                              min(INNER_BATCH, int(spec["num_simulated"])))
+    batch = min(INNER_BATCH, int(spec["num_simulated"]))
+    g = jnp.asarray(coarse)
+    values, derivs = chunked(lambda d: fn(d, g), (data,), keep, batch)
+    grid = coarse
+    if num_f:
+        fine = fine_nodes(coarse, values, derivs, num_f, float(spec["fine_window"]))
+        g = jnp.asarray(fine)
+        v_f, d_f = chunked(lambda d: fn(d, g), (data,), keep, batch)
+        order = np.argsort(np.concatenate([coarse, fine]), kind="stable")
+        grid = np.concatenate([coarse, fine])[order]
+        values = np.concatenate([values, v_f], axis=1)[:, order]
+        derivs = np.concatenate([derivs, d_f], axis=1)[:, order]
     t2 = time.perf_counter()
-    return {"grid": grid, "values": np.asarray(values, dtype=np.float64),
+    return {"grid": np.ascontiguousarray(grid, dtype=np.float64),
+            "values": np.asarray(values, dtype=np.float64),
             "derivatives": np.asarray(derivs, dtype=np.float64),
             "num_events": np.asarray(np.sum(data.mask, axis=1), dtype=np.int64),
             "seconds": np.asarray([t1 - t0, t2 - t1])}

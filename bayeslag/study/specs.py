@@ -18,7 +18,7 @@ from bayeslag.cards import load
 from bayeslag.frequentist import lambda_grid, mu_range
 from bayeslag.physics import kappa_star
 from bayeslag.sources import load_source
-from bayeslag.study.config import LAMBDA_GRID, LAMBDA_SPAN, MU_SPAN, StudyConfig
+from bayeslag.study.config import FINE_WINDOW, LAMBDA_GRID, LAMBDA_SPAN, MU_SPAN, StudyConfig
 
 __all__ = [
     "analysis_chunk_specs",
@@ -64,7 +64,7 @@ def grid_chunk_specs(config: StudyConfig) -> list[dict[str, Any]]:
     specs = []
     for stat, inj in config.datasets:
         for source in config.sources:
-            num, conc = config.grid_spec(source)
+            num, conc, fine = config.grid_spec(source, stat)
             for b in range(config.num_blocks):
                 specs.append({
                     "key": grid_key(stat, inj, source, b), "source": source,
@@ -73,7 +73,8 @@ def grid_chunk_specs(config: StudyConfig) -> list[dict[str, Any]]:
                     "lam": config.lambda_injected if inj == "injected" else 0.0,
                     "seed": chunk_seed(config.seed, source, stat, inj, b),
                     "num_simulated": config.chunk_size, "num_kept": block_rows(config, b),
-                    "grid_points": num, "grid_concentration": conc,
+                    "grid_points": num + fine, "coarse_points": num, "fine_points": fine,
+                    "grid_concentration": conc, "fine_window": FINE_WINDOW,
                     "order": config.order, "H0": config.H0, "Om0": config.Om0,
                     "mode": config.mode,
                 })
@@ -158,8 +159,12 @@ def _analysis_setup(config: StudyConfig) -> dict[str, Any]:
             "lam_grid": np.asarray([p[1] for p in per_model], dtype=np.float64),  # (M, G)
             "half_width": np.asarray([p[2] for p in per_model], dtype=np.float64),  # (M,)
         }
+    # every statistics' grids of a source are refined to one node count (one compiled stage 2)
+    points = {s: max(sum(config.grid_spec(s, st)[::2]) for st, _ in config.datasets)
+              for s in config.sources}
     return {"models": list(config.models), "groups": groups, "kappa": kappa,
-            "quadrature_points": int(config.quadrature_points), "order": order}
+            "quadrature_points": int(config.quadrature_points), "order": order,
+            "grid_points": points}
 
 
 def chunk_specs(config: StudyConfig) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -197,8 +198,22 @@ def write_tables(tables: StudyTables, out_dir: str | Path, stem: str = "study") 
     return [csv_path, json_path, npz_path]
 
 
+def _spread_atol(row: Mapping[str, Any], key: str, spread_tol: float) -> float:
+    """spread_tol × the 16–84 % half-spread of ``key``'s quantity in a table row (else 0)."""
+    if not spread_tol or not isinstance(key, str):
+        return 0.0
+    for suffix in ("_median", "_q16", "_q84", "_mean"):
+        if key.endswith(suffix):
+            base = key[: -len(suffix)]
+            q16, q84 = row.get(base + "_q16"), row.get(base + "_q84")
+            if isinstance(q16, (int, float)) and isinstance(q84, (int, float)) and \
+                    math.isfinite(q16) and math.isfinite(q84):
+                return spread_tol * abs(q84 - q16) / 2
+    return 0.0
+
+
 def table_differences(new: Any, old: Any, *, rtol: float = 1e-4, atol: float = 1e-6,
-                      path: str = "") -> list[str]:
+                      spread_tol: float = 0.0, path: str = "") -> list[str]:
     """Where two study tables (``study_summary.json`` contents) differ beyond a tolerance.
 
     Walks both structures in parallel (dicts by key, lists by position): strings, booleans,
@@ -208,7 +223,11 @@ def table_differences(new: Any, old: Any, *, rtol: float = 1e-4, atol: float = 1
     ``results/paper`` (``benchmarks/check_paper_tables.py``): the default rtol = 1e-4 is the
     study's stated interpolation accuracy on the limits (module :mod:`bayeslag.frequentist`,
     ``study_limits``), atol covers quantities whose median is ~0 (ln B of one source, the
-    likelihood-ratio Δ at the injected card).
+    likelihood-ratio Δ at the injected card). ``spread_tol`` > 0 also accepts a summary of a
+    per-realisation quantity (``X_median``, ``X_q16``, ``X_q84``, ``X_mean``) within
+    spread_tol × half its 16–84 % spread over realisations (``X_q84`` − ``X_q16`` of the old
+    row, halved, ≈ σ of X): the scale of the study's own Monte Carlo error (a median of 1000
+    realisations is uncertain by ≈ 0.04 σ).
 
     Returns
     -------
@@ -222,13 +241,17 @@ def table_differences(new: Any, old: Any, *, rtol: float = 1e-4, atol: float = 1
             if key not in new or key not in old:
                 out.append(f"{where}: only in {'new' if key in new else 'old'}")
             else:
-                out += table_differences(new[key], old[key], rtol=rtol, atol=atol, path=where)
+                out += table_differences(
+                    new[key], old[key], rtol=rtol,
+                    atol=atol + _spread_atol(old, key, spread_tol), spread_tol=spread_tol,
+                    path=where)
         return out
     if isinstance(new, list) and isinstance(old, list):
         if len(new) != len(old):
             return [f"{path}: {len(new)} entries != {len(old)}"]
         for i, (a, b) in enumerate(zip(new, old, strict=True)):
-            out += table_differences(a, b, rtol=rtol, atol=atol, path=f"{path}[{i}]")
+            out += table_differences(a, b, rtol=rtol, atol=atol, spread_tol=spread_tol,
+                                     path=f"{path}[{i}]")
         return out
     if isinstance(new, bool) != isinstance(old, bool):
         return [f"{path}: {new!r} != {old!r}"]

@@ -63,23 +63,23 @@ def test_an_error_in_a_chunk_is_raised():
         LocalExecutor(threads=0)
 
 
-def test_the_first_of_each_kind_runs_alone():
-    """kinds: the first call of a kind starts only when every earlier call has finished and
-    runs with nothing beside it (its compilation is done once)."""
-    running, log, lock = [0], [], threading.Lock()
+def test_no_call_starts_while_the_first_of_its_kind_runs():
+    """kinds: a call starts only after the first call of its kind has finished (that call
+    compiles, once); first calls of different kinds run side by side (both cores compile)."""
+    spans, lock = {}, threading.Lock()
 
     def work(i):
+        t0 = time.perf_counter()
+        time.sleep(0.05 if i < 2 else 0.01)
         with lock:
-            running[0] += 1
-            log.append((i, running[0]))
-        time.sleep(0.01)
-        with lock:
-            running[0] -= 1
+            spans[i] = (t0, time.perf_counter())
         return i
 
-    kinds = ["a"] * 5 + ["b"] * 5
+    kinds = ["a", "b"] + ["a", "b"] * 4
     out = dict(LocalExecutor(threads=2).map_unordered(work, _Args(10), kinds))
     assert out == {i: i for i in range(10)}
-    alone = dict(log)
-    assert alone[0] == 1 and alone[5] == 1  # the first "a" and the first "b" ran alone
-    assert max(n for _, n in log) == 2
+    for i in range(2, 10):
+        first = kinds.index(kinds[i])
+        assert spans[i][0] >= spans[first][1], (i, spans[i], spans[first])
+    # the two first calls overlapped (each sleeps 50 ms; sequential would not overlap at all)
+    assert spans[1][0] < spans[0][1] and spans[0][0] < spans[1][1]

@@ -200,9 +200,11 @@ def test_study_config_names_the_callers_options():
     assert study_config(flags, **{k: getattr(CONFIG, k) for k in (
         "realizations", "chunk_size", "statistics", "injected_statistics", "sources", "models",
         "seed")}).hash == CONFIG.hash
-    # the hashes of existing study folders stay valid (config.json of earlier runs)
-    assert StudyConfig().hash == "c0477afcbdbad4a1"
-    assert CONFIG.hash == "c4943e3f0d3d3014"
+    # the hashes of existing study folders stay valid (config.json of earlier runs); format 2
+    # (the two-stage μ grids, issue 15) changed them from c0477afcbdbad4a1 on purpose: a
+    # format-1 folder holds other grids and is refused (test_a_damaged_config_json_is_refused)
+    assert StudyConfig().hash == "b82a22be1eeb87eb"
+    assert CONFIG.hash == "0021396fddf1079c"
 
 
 def test_unknown_model_lists_available():

@@ -35,3 +35,37 @@ def test_rules():
     assert table_differences([1, 2], [1]) == [": 2 entries != 1"]
     assert table_differences({"m": "JP", "ok": True}, {"m": "DSR2", "ok": 1}) == [
         "m: 'JP' != 'DSR2'", "ok: True != 1"]
+
+
+def test_spread_tolerance_uses_the_rows_own_spread_over_realisations():
+    """spread_tol: a summary of a per-realisation quantity may move by spread_tol × half its
+    16–84 % spread (σ over realisations), no more; other numbers keep rtol/atol."""
+    old = {"x_q16": -2.0, "x_median": 0.5, "x_q84": 2.0, "n": 1000.0}  # half-spread 2
+    inside = {**old, "x_median": 0.5 + 0.015}  # 0.0075 σ; 3 % relative: beyond rtol alone
+    beyond = {**old, "x_median": 0.5 + 0.03}  # 0.015 σ
+    assert table_differences(inside, old) == ["x_median: 0.515 != 0.5"]
+    assert table_differences(inside, old, spread_tol=0.01) == []
+    assert table_differences(beyond, old, spread_tol=0.01) == ["x_median: 0.53 != 0.5"]
+    assert table_differences({**old, "n": 1000.5}, old, spread_tol=0.01) == [
+        "n: 1000.5 != 1000.0"]  # not a summary: no spread allowance
+    nan_spread = {**old, "x_q84": math.nan}
+    assert table_differences({**nan_spread, "x_median": 0.515}, nan_spread, spread_tol=0.01) \
+        == ["x_median: 0.515 != 0.5"]
+
+
+def test_check_script_compares_displayed_numbers_to_their_last_digit():
+    import sys
+
+    sys.path.insert(0, str(REPO_ROOT / "benchmarks"))
+    try:
+        from check_paper_tables import check_differences
+    finally:
+        sys.path.pop(0)
+    row = {"figure": "Fig. 4", "ours": "SpaM 0.75, DSR1 1.74", "agrees": True}
+    assert check_differences([{**row, "ours": "SpaM 0.75, DSR1 1.73"}], [row], 1e-4) == []
+    assert check_differences([{**row, "ours": "SpaM 0.75, DSR1 1.71"}], [row], 1e-4) == [
+        "[0].ours: 'SpaM 0.75, DSR1 1.71' != 'SpaM 0.75, DSR1 1.74'"]
+    assert check_differences([{**row, "agrees": False}], [row], 1e-4) == [
+        "[0].agrees: False != True"]
+    assert check_differences([{**row, "ours": 14.7421}], [{**row, "ours": 14.7422}], 1e-4) == []
+    assert check_differences([{**row, "ours": 14.8}], [{**row, "ours": 14.7422}], 1e-4) != []
