@@ -173,6 +173,7 @@ _UNIT_COST = {
     "workflows": 25,
     "numpyro_models": 45,
     "simulate": 10,
+    "report": 15,
     "faults-interrupt": 110,
     "faults-study": 90,
     "faults-folders": 80,

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -217,7 +218,9 @@ def provenance(command: list[str] | None = None, config: dict[str, Any] | None =
         ``created_utc``.
     """
     return {
-        "command": " ".join(["bayeslag", *(command if command is not None else sys.argv[1:])]),
+        # shlex.join: an empty argument (--statistics '') survives, the command stays runnable
+        "command": shlex.join(["bayeslag",
+                               *(command if command is not None else sys.argv[1:])]),
         "config": config or {},
         "git_revision": git_revision(),
         "versions": package_versions(),

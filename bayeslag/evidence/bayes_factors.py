@@ -94,6 +94,9 @@ def jeffreys_reading(ln_b: float, names: tuple[str, str] = ("a", "b")) -> str:
         label = "strong"
     else:
         label = "very strong"
+    if mag < 1:  # "evidence for X not worth more than a bare mention" reads; the other order not
+        return (f"evidence for {favoured} {label} (|ln B| = {mag:.2f}; Kass & Raftery 1995 "
+                "scale)")
     return f"{label} evidence for {favoured} (|ln B| = {mag:.2f}; Kass & Raftery 1995 scale)"
 
 

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from bayeslag.report.markdown import sig as fmt
+
 __all__ = ["Check", "first_row", "paper_checks"]
 
 
@@ -25,14 +27,18 @@ class Check(dict):
     """One statement of the paper, checked against this run's tables.
 
     Keys ``figure``, ``statement`` (the paper's words), ``paper`` (its number, if any), ``ours``
-    (from the tables), ``criterion`` and ``agrees`` (bool, or None when the run lacks the data).
+    (from the tables), ``criterion``, ``agrees`` (bool, or None when the run lacks the data)
+    and ``paper_counterpart`` (False for a check this run adds that the paper does not make,
+    such as the Bayes factors or the statements about a reference card other than JP: the
+    report counts those apart from the paper's statements).
     """
 
 
 def _check(figure: str, statement: str, paper: Any, ours: Any, criterion: str,
-           agrees: bool | None) -> Check:
+           agrees: bool | None, *, counterpart: bool = True) -> Check:
     return Check(figure=figure, statement=statement, paper=paper, ours=ours,
-                 criterion=criterion, agrees=None if agrees is None else bool(agrees))
+                 criterion=criterion, agrees=None if agrees is None else bool(agrees),
+                 paper_counterpart=bool(counterpart))
 
 
 def _med(tables: Any, key: str, **where: Any) -> float:
@@ -73,7 +79,7 @@ def paper_checks(tables: Any) -> list[Check]:
             if best == "JP":
                 wins += 1
             else:
-                losers.append(f"{d}: {best} {finite[best]:.3g} > JP {finite['JP']:.3g} E_P")
+                losers.append(f"{d}: {best} {fmt(finite[best])} > JP {fmt(finite['JP'])} E_P")
         if total:
             checks.append(_check(
                 "Fig. 2", f"JP gives systematically higher Λ limits than the other models "
@@ -97,7 +103,7 @@ def paper_checks(tables: Any) -> list[Check]:
             checks.append(_check(
                 "Fig. 2", f"at low redshift DSR1, DSR2 and CInd give significantly lower limits "
                 f"than JP ({stat}, {low})", "lower",
-                ", ".join(f"{m}/JP = {r:.3g}" for m, r in ratios.items()),
+                ", ".join(f"{m}/JP = {fmt(r)}" for m, r in ratios.items()),
                 "each ratio of median limits < 0.8", all(r < 0.8 for r in ratios.values())))
     # Fig. 2 -- combined boosted DSR2 near 0.16 E_P, JP about E_P
     if has_all and "boosted" in stats:
@@ -126,7 +132,8 @@ def paper_checks(tables: Any) -> list[Check]:
         checks.append(_check(
             "Fig. 3", f"the injected card ({cfg['injected_model']}) reconstructs the injected "
             "lag (no paper counterpart)", lam0, round(rec, 4),
-            "|median λ_min − λ_inj| < 5 % of λ_inj", abs(rec - lam0) < 0.05 * lam0))
+            "|median λ_min − λ_inj| < 5 % of λ_inj", abs(rec - lam0) < 0.05 * abs(lam0),
+            counterpart=False))
         others = [m for m in models if m != ref]
         lnb = {m: _med(tables, "ln_B", injection="injected", statistics=stat, data="all",
                        model=m) for m in others}
@@ -135,12 +142,12 @@ def paper_checks(tables: Any) -> list[Check]:
         checks.append(_check(
             "Fig. 4 (Bayesian)", f"ln B({ref} vs X) > 0 for every other card on "
             f"{cfg['injected_model']}-injected sets (no paper counterpart)", "—",
-            ", ".join(f"{m} {v:.2f}" for m, v in lnb.items()), "median ln B > 0",
-            all(v > 0 for v in lnb.values())))
+            ", ".join(f"{m} {fmt(v)}" for m, v in lnb.items()), "median ln B > 0",
+            all(v > 0 for v in lnb.values()), counterpart=False))
         checks.append(_check(
             "Fig. 4", f"the likelihood ratio prefers {ref} to every other card (no paper "
-            "counterpart)", "—", ", ".join(f"{m} {v:.2f}σ" for m, v in sig.items()),
-            "median significance > 0", all(v > 0 for v in sig.values())))
+            "counterpart)", "—", ", ".join(f"{m} {fmt(v)}σ" for m, v in sig.items()),
+            "median significance > 0", all(v > 0 for v in sig.values()), counterpart=False))
         return checks
     if inj and has_all:
         stat = "boosted" if "boosted" in inj else inj[0]
@@ -151,12 +158,12 @@ def paper_checks(tables: Any) -> list[Check]:
             checks.append(_check(
                 "Fig. 3", "the lag reconstructed with JP corresponds to the injected lag",
                 lam0, round(rec["JP"], 4), "|median λ_min − λ_inj| < 5 % of λ_inj",
-                abs(rec["JP"] - lam0) < 0.05 * lam0))
+                abs(rec["JP"] - lam0) < 0.05 * abs(lam0)))
         over = [m for m in models if m not in ("JP", "DSR2")]
         if over:
             checks.append(_check(
-                "Fig. 3", "a wrong model overestimates λ (all but DSR2)", f"> {lam0:.2f}",
-                ", ".join(f"{m} {rec[m]:.3g}" for m in over), "median λ_min > λ_inj for each",
+                "Fig. 3", "a wrong model overestimates λ (all but DSR2)", f"> {fmt(lam0)}",
+                ", ".join(f"{m} {fmt(rec[m])}" for m in over), "median λ_min > λ_inj for each",
                 all(rec[m] > lam0 for m in over)))
         if "DSR2" in models:
             checks.append(_check(
@@ -185,7 +192,7 @@ def paper_checks(tables: Any) -> list[Check]:
             top = max(others, key=lambda m: sig[("all", m)])
             checks.append(_check(
                 "Fig. 4", "no model is excluded at 5σ with this sample", "< 5σ",
-                f"largest median: {top} {sig[('all', top)]:.2f}σ",
+                f"largest median: {top} {fmt(sig[('all', top)])}σ",
                 "median significance (all sources) < 5 for every card",
                 all(sig[("all", m)] < 5 for m in others)))
         if "DSR2" in others and has_all:
@@ -197,7 +204,7 @@ def paper_checks(tables: Any) -> list[Check]:
             order = sorted(others, key=lambda m: sig[("all", m)])
             checks.append(_check(
                 "Fig. 4", "RekaP and SpaM are the most poorly excluded", "RekaP, SpaM lowest",
-                ", ".join(f"{m} {sig[('all', m)]:.2f}" for m in order),
+                ", ".join(f"{m} {fmt(sig[('all', m)])}" for m in order),
                 "the two smallest median significances (all sources)",
                 set(order[:2]) == {"RekaP", "SpaM"}))
         grb_driven = [m for m in ("DSR2", "RekaP", "SpaM") if m in others]
@@ -205,8 +212,8 @@ def paper_checks(tables: Any) -> list[Check]:
                               for m in grb_driven):
             checks.append(_check(
                 "Fig. 4", "for DSR2, RekaP and SpaM the combination is driven by the GRBs",
-                "GRB > AGN", ", ".join(f"{m}: GRB {sig[('GRB', m)]:.2f} vs AGN "
-                                        f"{sig[('AGN', m)]:.2f}" for m in grb_driven),
+                "GRB > AGN", ", ".join(f"{m}: GRB {fmt(sig[('GRB', m)])} vs AGN "
+                                        f"{fmt(sig[('AGN', m)])}" for m in grb_driven),
                 "median significance GRB-only > AGN-only",
                 all(sig[("GRB", m)] > sig[("AGN", m)] for m in grb_driven)))
         agn_help = [m for m in ("DSR1", "CInd") if m in others]
@@ -214,7 +221,7 @@ def paper_checks(tables: Any) -> list[Check]:
                                         for m in agn_help):
             checks.append(_check(
                 "Fig. 4", "the AGNs clearly help in discriminating DSR1 and CInd", "all > GRB",
-                ", ".join(f"{m}: all {sig[('all', m)]:.2f} vs GRB {sig[('GRB', m)]:.2f}"
+                ", ".join(f"{m}: all {fmt(sig[('all', m)])} vs GRB {fmt(sig[('GRB', m)])}"
                           for m in agn_help),
                 "median significance all sources > GRB-only",
                 all(sig[("all", m)] > sig[("GRB", m)] for m in agn_help)))
@@ -224,8 +231,8 @@ def paper_checks(tables: Any) -> list[Check]:
             checks.append(_check(
                 "Fig. 4 (Bayesian)", f"ln B({ref} vs X) > 0 for every other card: the Bayes "
                 "factor favours the injected model (no paper counterpart)", "—",
-                ", ".join(f"{m} {v:.2f}" for m, v in lnb.items()), "median ln B > 0",
-                all(v > 0 for v in lnb.values())))
+                ", ".join(f"{m} {fmt(v)}" for m, v in lnb.items()), "median ln B > 0",
+                all(v > 0 for v in lnb.values()), counterpart=False))
     return checks
 
 

@@ -136,6 +136,9 @@ def _run(config: StudyConfig, out: Path, record: dict[str, Any], models: Sequenc
     atomic_write_text(out / "tables" / "checks.json",
                       json.dumps(checks, indent=1, default=str) + "\n")
     timings["figures_and_tables_s"] = round(time.perf_counter() - t1, 2)
+    # kept beside the tables so that `python -m bayeslag.report.paper DIR` re-renders the
+    # report with this run's times
+    atomic_write_text(out / "tables" / "timings.json", json.dumps(timings, indent=1) + "\n")
     write_provenance(out / "provenance.json", record=to_plain(record))
     md = paper_report_markdown(tables, checks, figures, record, timings)
     atomic_write_text(out / "report.md", md)

@@ -321,7 +321,8 @@ def test_grb_loguniform_scale_two_signs_quadrature(grb):
 def test_readings_and_significance():
     """Kass–Raftery bands and the two labelled significance conventions (SBB calibration:
     B = 1/(−e p ln p) inverted; at p = 0.05, B = 2.46; at p = 0.0027 (3σ), B = 22.99)."""
-    assert "bare mention" in jeffreys_reading(0.5, ("A", "B"))
+    assert jeffreys_reading(0.5, ("A", "B")).startswith(
+        "evidence for A not worth more than a bare mention")
     assert jeffreys_reading(2.0, ("A", "B")).startswith("positive evidence for A")
     assert jeffreys_reading(-4.0, ("A", "B")).startswith("strong evidence for B")
     assert jeffreys_reading(6.0, ("A", "B")).startswith("very strong")

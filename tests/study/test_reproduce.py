@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shlex
 
 import pytest
 
@@ -33,7 +34,8 @@ def test_outputs(run):
     assert "statements of the paper agree with this run" in md
     assert "![Fig. 2](fig2_limits.png)" in md
     prov = json.loads((run / "provenance.json").read_text())
-    assert prov["command"] == " ".join(["bayeslag", *ARGS, "--out", str(run)])
+    assert prov["command"] == shlex.join(["bayeslag", *ARGS, "--out", str(run)])
+    assert shlex.split(prov["command"])[1:] == [*ARGS, "--out", str(run)]
     assert f"Command: `{prov['command']}`" in md
     assert prov["config"]["seed"] == 5 and "versions" in prov
     assert "<table>" in (run / "report.html").read_text()
