@@ -22,7 +22,18 @@ Formats read by :func:`read_events`:
 * CSV (``,``) or TSV (tab) with a header such as ``time [s],energy [MeV]``; units parsed with
   astropy.units, or given as ``time_unit=``/``energy_unit=`` when the header has none. Leading
   ``# key: value`` comment lines carry metadata (source, instrument, mjdref, timesys, ...).
-* What :func:`write_events` writes (FITS or CSV), including MASK, WEIGHT and REALIZATION.
+* What :func:`write_events` writes (FITS or CSV), including MASK, WEIGHT and REALIZATION, and
+  files it wrote before its FITS files carried the GADF keywords (TIME, ENERGY only).
+
+:func:`write_events` writes FITS files as GADF DL3 ``EVENTS`` tables that
+``gammapy.data.EventList.read`` and astropy's ``Table.read`` open (EVENT_ID, TIME, RA, DEC,
+ENERGY with units; the mandatory GADF header keywords). What a list lacks (simulated events have
+no sky directions, often no source position, epoch or run number) is written as a documented
+placeholder, named in the header keyword ``BLFILLED`` and read back as absent, so every list
+reads back bit for bit (:mod:`~bayeslag.events.gadf`). A list converts to and from an astropy
+Table (:meth:`EventList.to_table`, :meth:`EventList.from_table`: TIME in s, ENERGY in TeV, any
+time/energy unit converted on the way in) and a gammapy EventList (:meth:`EventList.to_gammapy`,
+:meth:`EventList.from_gammapy`; gammapy is imported only there).
 
 Bad input raises :class:`EventListError` naming the file, the column and what is wrong; nothing
 is dropped unless asked (``on_bad='drop'``), and every drop or selection is counted in
@@ -37,9 +48,12 @@ outside that band almost always means a unit error, e.g. GeV or MeV values label
 (median ~1e3–1e6 "TeV") or TeV values labelled MeV (median ~1e-6 TeV). A mix-up of GeV and
 TeV for GeV–TeV data stays inside the band and cannot be detected this way.
 
-The submodules: :mod:`~bayeslag.events.container` (errors and warnings, :class:`EventMeta`,
+The submodules: :mod:`~bayeslag.events.errors` (:class:`EventListError`,
+:class:`EnergyUnitWarning`), :mod:`~bayeslag.events.container` (:class:`EventMeta`,
 :class:`EventList`, :class:`SelectionReport`), :mod:`~bayeslag.events.validation`
-(:func:`validate`), :mod:`~bayeslag.events.units` (column units),
+(:func:`validate`), :mod:`~bayeslag.events.units` (column units), :mod:`~bayeslag.events.gadf`
+(what GADF columns and keywords mean, for files, Tables and gammapy alike),
+:mod:`~bayeslag.events.interop` (the Table and gammapy conversions behind the methods),
 :mod:`~bayeslag.events.fits` and :mod:`~bayeslag.events.csvio` (the FITS and CSV formats),
 :mod:`~bayeslag.events.readwrite` (:func:`read_events`, :func:`read_dl3_runs`,
 :func:`write_events`), :mod:`~bayeslag.events.selection` (selections by time, energy and

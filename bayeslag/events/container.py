@@ -1,20 +1,25 @@
-"""The event-list container: its errors and warnings, :class:`EventMeta` and :class:`EventList`.
+"""The event-list container: :class:`EventMeta` and :class:`EventList` (errors re-exported).
 
 An :class:`EventList` holds float64 arrival times [s, relative to the list's time reference]
 and energies [TeV], with optional mask, weight, realization and direction columns, all checked
 and made read-only on construction; :class:`EventMeta` holds the frozen metadata and the log of
 counted notes; :class:`SelectionReport` records what a selection kept. NumPy only; the readers,
-writers, validation and selections of the sibling modules build on these.
+writers, validation and selections of the sibling modules build on these. The errors and
+warnings (:class:`EventListError`, :class:`EnergyUnitWarning`) live in
+:mod:`bayeslag.events.errors` and are re-exported here. The astropy Table and gammapy
+conversions (:meth:`EventList.to_table`, ...) import :mod:`bayeslag.events.interop` and
+:mod:`bayeslag.events.validation`, which sit below this module (they do not import it).
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+
+from bayeslag.events.errors import EnergyUnitWarning, EventListError, origin_path
 
 __all__ = [
     "SECONDS_PER_DAY",
@@ -28,33 +33,6 @@ __all__ = [
 ]
 
 SECONDS_PER_DAY = 86400.0
-
-
-# ----------------------------------------------------------------------------------------------
-# errors and warnings
-
-
-class EventListError(ValueError):
-    """Bad event-list input: the message names the file (if any), the column and the problem."""
-
-    def __init__(self, message: str, *, path: str | os.PathLike[str] | None = None,
-                 column: str | None = None) -> None:
-        self.path = str(path) if path else None
-        self.column = column
-        self.detail = message
-        prefix = ""
-        if self.path:
-            prefix += f"{self.path}: "
-        if column:
-            prefix += f"column '{column}': "
-        super().__init__(prefix + message)
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (EventListError, (str(self),))
-
-
-class EnergyUnitWarning(UserWarning):
-    """The energies of a list have a magnitude that suggests a wrong unit (see module doc)."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -138,11 +116,6 @@ class EventMeta:
     def with_notes(self, *notes: str) -> EventMeta:
         """A copy with ``notes`` appended to the log."""
         return replace(self, notes=self.notes + tuple(notes))
-
-
-def origin_path(meta: EventMeta) -> str | None:
-    """The file a list was read from, for messages (None for a simulated or unnamed list)."""
-    return meta.origin if meta.origin not in ("", "simulated") else None
 
 
 def _readonly(value: np.ndarray, source: Any) -> np.ndarray:
@@ -305,6 +278,112 @@ class EventList:
                            f"realization {int(k)} ({bounds[i + 1] - bounds[i]} rows) "
                            f"split from {indices.size} realizations")
                 for i, k in enumerate(indices)]
+
+    # ------------------------------------------------------------------------------------------
+    # astropy and gammapy (bayeslag.events.interop; column and keyword meanings as in the FITS
+    # files, bayeslag.events.gadf)
+
+    def to_table(self) -> Any:
+        """The list as an astropy :class:`~astropy.table.Table` (copies of the columns).
+
+        Columns ``TIME`` [s] and ``ENERGY`` [TeV] (float64 with units), then ``MASK``,
+        ``WEIGHT``, ``REALIZATION`` and ``RA``/``DEC`` [deg] where the list has them; ``meta``
+        holds ``EXTNAME = 'EVENTS'`` and the metadata as GADF/OGIP keywords (``OBJECT``,
+        ``INSTRUME``, ``OBS_ID``, ``RA_OBJ``, ``DEC_OBJ``, ``MJDREFI``/``MJDREFF``,
+        ``TIMESYS``, ``TIMEUNIT``, ``TIMEZERO`` = ``meta.timeref_s``) and the notes as
+        ``HISTORY`` texts, so that :meth:`from_table` gives the list back bit for bit (but
+        ``origin`` and ``units_found``) and ``Table.write(..., format='fits')`` writes a file
+        that :func:`~bayeslag.events.read_events` reads.
+        """
+        from bayeslag.events.interop import events_to_table
+
+        return events_to_table(self)
+
+    @classmethod
+    def from_table(cls, table: Any, *, time_unit: Any = None, energy_unit: Any = None,
+                   on_bad: Literal["raise", "drop"] = "raise", origin: str = "") -> EventList:
+        """An event list from an astropy Table or QTable, validated.
+
+        Parameters
+        ----------
+        table : astropy.table.Table
+            Columns ``TIME`` and ``ENERGY`` (names matched case-insensitively) with astropy
+            units of time and energy (converted to s and TeV: a table in GeV or MeV converts,
+            exactly for these integer ratios); optional ``MASK``, ``WEIGHT``, ``REALIZATION``,
+            ``RA``/``DEC`` [an angle unit]. ``meta`` as :meth:`to_table` writes it, or as
+            ``Table.read`` gives it for a DL3, FT1 or bayeslag FITS file (``TIMEUNIT`` /
+            ``EUNIT``, placeholders named in ``BLFILLED`` taken as absent). A TIME column
+            without a unit or ``TIMEUNIT`` is read in s, with a note (the FITS/OGIP default).
+        time_unit, energy_unit : str or astropy unit, optional
+            Units of columns that have none; one that contradicts the table is an error.
+        on_bad : {'raise', 'drop'}
+            What :func:`~bayeslag.events.validate` does with NaN/inf/non-positive values.
+        origin : str
+            ``meta.origin`` of the list (e.g. the file the table came from).
+
+        Raises
+        ------
+        EventListError
+            Not a Table; a missing TIME or ENERGY column; a unit that is not one of time (or
+            energy, angle) or is missing for ENERGY; an astropy ``Time`` column (use
+            :meth:`from_gammapy` or convert it to seconds); masked, non-numeric or
+            multi-dimensional columns; bad values (``on_bad='raise'``).
+        """
+        from bayeslag.events.interop import fields_from_table
+        from bayeslag.events.validation import validate
+
+        columns, meta = fields_from_table(table, time_unit=time_unit, energy_unit=energy_unit)
+        events = build_events(None, meta=EventMeta(origin=origin, **meta), **columns)
+        return validate(events, on_bad=on_bad)
+
+    def to_gammapy(self) -> Any:
+        """The list as a ``gammapy.data.EventList`` (gammapy imported here).
+
+        ``TIME`` is an astropy ``Time``: the true times ``MJDREF + timeref_s + time`` in
+        ``TIMESYS`` (astropy keeps them as two float64 day numbers, to ~5e-12 s); ``ENERGY``
+        [TeV], ``RA``/``DEC`` [deg] (the event directions or, for a list without them, the
+        source position for every event), ``EVENT_ID`` and the optional columns; ``table.meta``
+        the GADF header of :func:`~bayeslag.events.write_events` (placeholders for what the list
+        lacks, named in ``BLFILLED``; no ``TIMEZERO``, as the times include it). gammapy's own
+        writer (``to_table_hdu``) then makes a file :func:`~bayeslag.events.read_events` reads.
+        :meth:`from_gammapy` gives the list back, with times since MJDREF: a list with
+        ``timeref_s != 0`` comes back with ``timeref_s = 0`` and ``time + timeref_s``.
+
+        Raises
+        ------
+        EventListError
+            A ``meta.timesys`` astropy does not know as a time scale.
+        """
+        from bayeslag.events.interop import events_to_gammapy
+
+        return events_to_gammapy(self)
+
+    @classmethod
+    def from_gammapy(cls, ev: Any, *, on_bad: Literal["raise", "drop"] = "raise",
+                     origin: str = "") -> EventList:
+        """An event list from a ``gammapy.data.EventList`` (e.g. ``EventList.read(path)``).
+
+        Times are seconds since the ``MJDREFI``/``MJDREFF`` of ``ev.table.meta`` in its
+        ``TIMESYS`` (``Time − MJDREF``: within ~1e-11 s, the resolution of astropy's ``Time``;
+        exactly the file's float64 TIME for mission times such as a DL3 run's ~1e8 s); a
+        ``TIMEZERO`` there (which gammapy does not apply to a file's times) becomes
+        ``meta.timeref_s``, as :func:`~bayeslag.events.read_events` takes it. Energies are
+        converted to TeV, RA/DEC to deg (dropped when ``BLFILLED`` names them as placeholders);
+        ``OBJECT``, ``INSTRUME``/``TELESCOP``, ``RA_OBJ``/``DEC_OBJ``, ``OBS_ID`` and the notes
+        in ``HISTORY`` fill the metadata, as from a file. The list is validated (``on_bad``).
+
+        Raises
+        ------
+        EventListError
+            Not a gammapy EventList; no ``MJDREFI``/``MJDREFF`` (or ``MJDREF``) in its meta; a
+            TIMESYS astropy does not know; bad units or values.
+        """
+        from bayeslag.events.interop import fields_from_gammapy
+        from bayeslag.events.validation import validate
+
+        columns, meta = fields_from_gammapy(ev)
+        events = build_events(None, meta=EventMeta(origin=origin, **meta), **columns)
+        return validate(events, on_bad=on_bad)
 
 
 @dataclass(frozen=True)

@@ -3,9 +3,17 @@
 :func:`read_fits` reads one binary-table HDU (TIME, ENERGY, optional RA/DEC, MASK, WEIGHT,
 REALIZATION) with its time reference (MJDREFI/MJDREFF or MJDREF, TIMESYS, TIMEZERO), the FT1
 definitions where an FT1 file lacks a keyword, and the notes :func:`write_fits` stored as
-HISTORY cards; astropy's reader warnings become notes. :func:`write_fits` writes a GADF-style
-EVENTS table that reads back bit for bit, atomically (a temporary file beside the target,
-renamed onto it only when complete).
+HISTORY cards; astropy's reader warnings become notes. What the columns and keywords mean is
+in :mod:`bayeslag.events.gadf` (shared with the astropy Table and gammapy conversions).
+
+:func:`write_fits` writes a GADF ``EVENTS`` table that gammapy's ``EventList.read`` and astropy's
+``Table.read`` open (EVENT_ID, TIME, RA, DEC, ENERGY with their units; HDUCLASS ... CREATOR,
+OBS_ID, TSTART/TSTOP, ONTIME, LIVETIME, DEADC, MJDREFI/MJDREFF, TIMEUNIT, TIMESYS, TIMEREF,
+EQUINOX, RADECSYS, RA_PNT/DEC_PNT, RA_OBJ/DEC_OBJ, ORIGIN, TELESCOP, INSTRUME) and that reads
+back bit for bit: what a list lacks is written as a placeholder named in ``BLFILLED`` and read
+back as absent (simulated events without directions are placed at the source position). Files
+written before these keywords existed (TIME, ENERGY and the optional columns only) still read.
+It writes atomically (a temporary file beside the target, renamed onto it only when complete).
 
 Damaged files are errors naming the file (:class:`~bayeslag.events.EventListError`): a file
 shorter than its headers promise (a cut copy or download: ``truncated: the file has N bytes,
@@ -18,15 +26,12 @@ from __future__ import annotations
 
 import gzip
 import io
-import json
-import math
 import re
 import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import astropy.units as u
 import numpy as np
 from astropy.io import fits
 from astropy.io.fits.verify import VerifyError
@@ -34,39 +39,17 @@ from astropy.utils.exceptions import AstropyWarning
 
 from bayeslag._internal.jsonio import atomic_open
 from bayeslag.events.container import EventList, EventListError, EventMeta, build_events
-from bayeslag.events.units import convert, parse_unit, resolve_unit
+from bayeslag.events.gadf import FERMI_MJDREF, gadf_layout, header_float, read_fields
 
-__all__ = ["FERMI_MJDREF", "header_float", "read_fits", "write_fits"]
+__all__ = ["FERMI_MJDREF", "HESS_DR1_ATTRIBUTION", "header_float", "read_fits", "write_fits"]
 
-#: Fermi mission elapsed time reference: 2001-01-01T00:00:00 UTC = MJD 51910 + 64.184 s, in TT
-#: (Fermi Science Support Center, "Cicerone: Time in Fermi data analysis").
-FERMI_MJDREF = 51910.0 + 7.428703703703703e-4
 #: The attribution the H.E.S.S. DL3 DR1 terms of use ask for, printed with results of its runs.
 HESS_DR1_ATTRIBUTION = ("This work made use of data from the H.E.S.S. DL3 public test data "
                         "release 1 (HESS DL3 DR1, H.E.S.S. collaboration, 2018).")
 
-_NOTE_PREFIX = "bayeslag-note: "
-_NOTE_CONT = "bayeslag-note+ "
-_NOTE_CHUNK = 50  # characters of the JSON-encoded note per HISTORY card (72 allowed per card)
-
 
 # ----------------------------------------------------------------------------------------------
 # reading
-
-
-def header_float(header: fits.Header, key: str, path: Any) -> float | None:
-    """A numeric header keyword (None when absent; not a number is an error)."""
-    if key not in header:
-        return None
-    value = header[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise EventListError(f"header keyword {key} = {value!r} is not a number", path=path)
-    return float(value)
-
-
-def _header_str(header: fits.Header, key: str) -> str:
-    value = header.get(key, "")
-    return str(value).strip() if value is not None else ""
 
 
 def _fits_column(hdu: fits.BinTableHDU, names: dict[str, str], key: str, path: Any,
@@ -187,6 +170,9 @@ def read_fits(path: Path, *, hdu: str | int = "EVENTS", time_unit: Any = None,
             except OSError as exc:
                 if exc.errno is not None:
                     raise
+                if "END card" in str(exc):  # cut at a block boundary inside a long header
+                    raise EventListError(f"truncated or corrupt: the file has {size} bytes and "
+                                         f"ends inside a header ({exc})", path=path) from None
                 raise EventListError(f"cannot read the FITS file ({exc})", path=path) from None
             except _READ_ERRORS as exc:
                 raise EventListError(f"cannot read the FITS file ({type(exc).__name__}: "
@@ -219,155 +205,31 @@ def _read_fits_hdul(path: Path, hdul: fits.HDUList, hdu: str | int, time_unit: A
     if not isinstance(table, fits.BinTableHDU):
         raise EventListError(f"HDU {hdu!r} is not a binary table", path=path)
     header = table.header
-    primary = hdul[0].header
-    telescope = _header_str(header, "TELESCOP") or _header_str(primary, "TELESCOP")
-    is_ft1 = telescope.upper() == "GLAST"
-    notes: list[str] = []
     names = {c.name.upper(): c.name for c in table.columns}
 
-    time_raw, time_tunit, time_name = _fits_column(table, names, "TIME", path, True)
-    timeunit_kw = _header_str(header, "TIMEUNIT") or None
-    if time_tunit and timeunit_kw:
-        a = parse_unit(time_tunit, path=path, column=time_name, kind="time")
-        b = parse_unit(timeunit_kw, path=path, column=time_name, kind="time")
-        if a != b:
-            raise EventListError(f"TUNIT {time_tunit!r} disagrees with header TIMEUNIT "
-                                 f"{timeunit_kw!r}", path=path, column=time_name)
-    found_t = time_tunit or timeunit_kw
-    if found_t is None and time_unit is None:
-        found_t = "s"
-        notes.append("TIME has no TUNIT/TIMEUNIT; read in s (the FITS/OGIP default)")
-    t_unit, _ = resolve_unit(found_t, time_unit, path=path, column=time_name, kind="time",
-                             option_name="time_unit", hint="")
+    def get(key: str, required: bool) -> tuple[np.ndarray | None, str | None, str]:
+        return _fits_column(table, names, key, path, required)
 
-    energy_raw, e_tunit, energy_name = _fits_column(table, names, "ENERGY", path, True)
-    eunit_kw = _header_str(header, "EUNIT") or None
-    if e_tunit and eunit_kw:
-        a = parse_unit(e_tunit, path=path, column=energy_name, kind="energy")
-        b = parse_unit(eunit_kw, path=path, column=energy_name, kind="energy")
-        if a != b:
-            raise EventListError(f"TUNIT {e_tunit!r} disagrees with header EUNIT "
-                                 f"{eunit_kw!r}", path=path, column=energy_name)
-    found_e = e_tunit or eunit_kw
-    if found_e is None and energy_unit is None and is_ft1:
-        found_e = "MeV"
-        notes.append("ENERGY has no TUNIT; read in MeV (the Fermi-LAT FT1 definition)")
-    e_unit, _ = resolve_unit(found_e, energy_unit, path=path, column=energy_name,
-                             kind="energy", option_name="energy_unit",
-                             hint="the file gives no TUNIT for it")
-    units_found = [(time_name, t_unit.to_string()), (energy_name, e_unit.to_string())]
-
-    ra_raw, ra_unit, ra_name = _fits_column(table, names, "RA", path, False)
-    dec_raw, dec_unit, dec_name = _fits_column(table, names, "DEC", path, False)
-    ra = dec = None
-    if ra_raw is not None and dec_raw is not None:
-        converted = []
-        for raw, unit_s, name in ((ra_raw, ra_unit, ra_name), (dec_raw, dec_unit, dec_name)):
-            if unit_s is None:
-                unit_s = "deg"
-                notes.append(f"{name} has no TUNIT; read in deg (GADF and FT1 define it so)")
-            unit = parse_unit(unit_s, path=path, column=name, kind="angle")
-            units_found.append((name, unit.to_string()))
-            converted.append(convert(np.asarray(raw, dtype=np.float64), unit, u.deg))
-        ra, dec = converted
-
-    mask_raw, _, _ = _fits_column(table, names, "MASK", path, False)
-    weight_raw, _, _ = _fits_column(table, names, "WEIGHT", path, False)
-    real_raw, _, _ = _fits_column(table, names, "REALIZATION", path, False)
-
-    mjdref: float | None
-    if "MJDREFI" in header or "MJDREFF" in header:
-        mjdref = (header_float(header, "MJDREFI", path) or 0.0) + \
-                 (header_float(header, "MJDREFF", path) or 0.0)
-    elif "MJDREF" in header:
-        mjdref = header_float(header, "MJDREF", path)
-    elif is_ft1:
-        mjdref = FERMI_MJDREF
-        notes.append("no MJDREF in the header; used the Fermi MET reference "
-                     f"MJD {FERMI_MJDREF!r} TT (FT1 definition)")
-    else:
-        mjdref = None
-    timesys = _header_str(header, "TIMESYS")
-    if not timesys and is_ft1:
-        timesys = "TT"
-        notes.append("no TIMESYS in the header; used TT (FT1 definition)")
-    timezero = header_float(header, "TIMEZERO", path) or 0.0
-    obs_id_value = header.get("OBS_ID")
-    obs_id = int(obs_id_value) if isinstance(obs_id_value, int) and not isinstance(
-        obs_id_value, bool) else None
-    if is_ft1:
-        notes.insert(0, "Fermi-LAT FT1 file (TELESCOP = 'GLAST')")
-    notes.extend(_history_notes(header))
-
-    meta = EventMeta(
-        source=_header_str(header, "OBJECT") or _header_str(primary, "OBJECT"),
-        instrument=_header_str(header, "INSTRUME") or telescope,
-        mjdref=mjdref,
-        timesys=timesys,
-        timeref_s=convert(np.array([timezero]), t_unit, u.s).item(),
-        ra_obj=header_float(header, "RA_OBJ", path),
-        dec_obj=header_float(header, "DEC_OBJ", path),
-        origin=str(path),
-        units_found=tuple(units_found),
-        notes=tuple(notes),
-        obs_id=obs_id,
-    )
-    events = build_events(path,
-                          time=convert(np.asarray(time_raw, dtype=np.float64), t_unit, u.s),
-                          energy=convert(np.asarray(energy_raw, dtype=np.float64), e_unit, u.TeV),
-                          mask=mask_raw, weight=weight_raw, realization=real_raw, meta=meta,
-                          ra=ra, dec=dec)
+    columns, meta = read_fields(get, header, hdul[0].header, path=path, time_unit=time_unit,
+                                energy_unit=energy_unit)
+    events = build_events(path, meta=EventMeta(origin=str(path), **meta), **columns)
     return events, header
-
-
-def _history_notes(header: fits.Header) -> list[str]:
-    """Notes written by :func:`write_events` as HISTORY cards (JSON, chunked, '|'-terminated)."""
-    notes: list[str] = []
-    parts: list[str] | None = None
-    history = header.get("HISTORY", [])
-    for card in history:
-        text = str(card)
-        if text.startswith(_NOTE_PREFIX) and text.endswith("|"):
-            if parts is not None:
-                notes.append(_decode_note(parts))
-            parts = [text[len(_NOTE_PREFIX):-1]]
-        elif text.startswith(_NOTE_CONT) and text.endswith("|") and parts is not None:
-            parts.append(text[len(_NOTE_CONT):-1])
-    if parts is not None:
-        notes.append(_decode_note(parts))
-    return notes
-
-
-def _decode_note(parts: list[str]) -> str:
-    joined = "".join(parts)
-    try:
-        value = json.loads(joined)
-    except json.JSONDecodeError:
-        return joined
-    return value if isinstance(value, str) else joined
 
 
 # ----------------------------------------------------------------------------------------------
 # writing
 
 
-def write_fits(events: EventList, path: Path) -> None:
-    """Write a GADF-style EVENTS table (see :func:`bayeslag.events.write_events`).
+def write_fits(events: EventList, path: Path, *,
+               time_range: tuple[float, float] | None = None) -> None:
+    """Write a GADF EVENTS table (see :func:`bayeslag.events.write_events`).
 
-    Gzipped for a ``.gz`` name; written atomically (an existing file is replaced only by a
-    complete new one, and a failure leaves no partial file).
+    The columns EVENT_ID, TIME [s], RA, DEC [deg], ENERGY [TeV] (float64 ``D``, EVENT_ID
+    ``K``), then MASK, WEIGHT, REALIZATION where the list has them; the header of
+    :func:`bayeslag.events.gadf.gadf_layout` (placeholders named in ``BLFILLED``) and the notes
+    as HISTORY cards. Gzipped for a ``.gz`` name; written atomically (an existing file is
+    replaced only by a complete new one, and a failure leaves no partial file).
     """
-    cols = [fits.Column(name="TIME", format="D", unit="s", array=events.time),
-            fits.Column(name="ENERGY", format="D", unit="TeV", array=events.energy)]
-    if events.mask is not None:
-        cols.append(fits.Column(name="MASK", format="L", array=events.mask))
-    if events.weight is not None:
-        cols.append(fits.Column(name="WEIGHT", format="D", array=events.weight))
-    if events.realization is not None:
-        cols.append(fits.Column(name="REALIZATION", format="K", array=events.realization))
-    if events.ra is not None and events.dec is not None:
-        cols.append(fits.Column(name="RA", format="D", unit="deg", array=events.ra))
-        cols.append(fits.Column(name="DEC", format="D", unit="deg", array=events.dec))
     m = events.meta
     for key, value in (("source", m.source), ("instrument", m.instrument),
                        ("timesys", m.timesys)):
@@ -375,36 +237,29 @@ def write_fits(events: EventList, path: Path) -> None:
             raise EventListError(f"meta.{key} {value!r} cannot be written to a FITS header "
                                  "(printable ASCII only); write a CSV file, which keeps it, or "
                                  "change it", path=path)
+    layout = gadf_layout(events, time_range=time_range, path=path)
+    cols = [fits.Column(name="EVENT_ID", format="K", array=layout.event_id),
+            fits.Column(name="TIME", format="D", unit="s", array=events.time),
+            fits.Column(name="RA", format="D", unit="deg", array=layout.ra),
+            fits.Column(name="DEC", format="D", unit="deg", array=layout.dec),
+            fits.Column(name="ENERGY", format="D", unit="TeV", array=events.energy)]
+    if events.mask is not None:
+        cols.append(fits.Column(name="MASK", format="L", array=events.mask))
+    if events.weight is not None:
+        cols.append(fits.Column(name="WEIGHT", format="D", array=events.weight))
+    if events.realization is not None:
+        cols.append(fits.Column(name="REALIZATION", format="K", array=events.realization))
     table = fits.BinTableHDU.from_columns(cols, name="EVENTS")
     h = table.header
-    h["HDUCLASS"] = ("GADF", "Gamma-astro-data-formats")
-    h["HDUDOC"] = "https://github.com/open-gamma-ray-astro/gamma-astro-data-formats"
-    h["HDUVERS"] = "0.3"
-    h["HDUCLAS1"] = ("EVENTS", "extension class")
-    h["CREATOR"] = "bayeslag.events.write_events"
-    if m.source:
-        h["OBJECT"] = (m.source, "observed object")
-    if m.instrument:
-        h["INSTRUME"] = (m.instrument, "instrument")
-    if m.obs_id is not None:
-        h["OBS_ID"] = (m.obs_id, "observation number")
-    if m.ra_obj is not None:
-        _set_float(h, "RA_OBJ", m.ra_obj, "[deg] RA of the target")
-    if m.dec_obj is not None:
-        _set_float(h, "DEC_OBJ", m.dec_obj, "[deg] Dec of the target")
-    if m.mjdref is not None:
-        mjdrefi = math.floor(m.mjdref)
-        h["MJDREFI"] = (mjdrefi, "integer part of the reference MJD")
-        _set_float(h, "MJDREFF", m.mjdref - mjdrefi, "fractional part of the reference MJD")
-    if m.timesys:
-        h["TIMESYS"] = (m.timesys, "time system")
-    h["TIMEUNIT"] = ("s", "unit of TIME and TIMEZERO")
-    _set_float(h, "TIMEZERO", m.timeref_s, "[s] offset already subtracted from TIME")
-    for note in m.notes:
-        encoded = json.dumps(note)
-        chunks = [encoded[i:i + _NOTE_CHUNK] for i in range(0, len(encoded), _NOTE_CHUNK)]
-        for k, chunk in enumerate(chunks):
-            h.add_history((_NOTE_PREFIX if k == 0 else _NOTE_CONT) + chunk + "|")
+    for key, value, comment in layout.cards:
+        if isinstance(value, float):
+            _set_float(h, key, value, comment)
+        else:
+            h[key] = (value, comment)
+    for text in layout.comments:
+        h.add_comment(text)
+    for text in layout.history:
+        h.add_history(text)
     # Serialised in memory first: astropy's writer turns an OSError of a file object into an
     # AttributeError or an OSError without errno (a full disk would read as a bug), and the
     # bytes are then written, gzipped for a .gz name, through atomic_open like every output.

@@ -4,7 +4,8 @@ The format is told from the extension (else from the content: FITS signature or 
 work handed to the FITS or CSV module; every list read is validated. :func:`read_dl3_runs`
 concatenates several DL3 runs of one source on a common time reference, checking that they
 share it. Both take the source position (``source_ra``/``source_dec`` [deg]) for files that lack
-it (:func:`set_source_position`).
+it (:func:`set_source_position`), and so does :func:`write_events` for lists that lack it (with
+the observation window ``time_range`` of a FITS file).
 """
 
 from __future__ import annotations
@@ -186,11 +187,11 @@ def set_source_position(events: EventList, ra: float | None, dec: float | None, 
         raise EventListError(f"{what}: declination {dec!r} deg outside [-90, 90]", path=origin)
     m = events.meta
     if m.ra_obj is None or m.dec_obj is None:
-        note = f"source position RA {ra!r}, Dec {dec!r} deg set from {what} (the file has none)"
+        note = f"source position RA {ra!r}, Dec {dec!r} deg set from {what} (the list has none)"
     elif abs(m.ra_obj - ra) <= 1e-9 and abs(m.dec_obj - dec) <= 1e-9:
         return events
     else:
-        note = (f"source position RA {ra!r}, Dec {dec!r} deg from {what} replaces the file's "
+        note = (f"source position RA {ra!r}, Dec {dec!r} deg from {what} replaces the list's "
                 f"RA {m.ra_obj!r}, Dec {m.dec_obj!r} deg")
     return replace(events, meta=replace(m, ra_obj=ra, dec_obj=dec).with_notes(note))
 
@@ -312,27 +313,57 @@ def read_dl3_runs(paths: Iterable[str | os.PathLike[str]], *,
 
 
 def write_events(events: EventList, path: str | os.PathLike[str], overwrite: bool = False, *,
-                 format: str | None = None) -> Path:
-    """Write an event list to FITS (GADF-style EVENTS table) or CSV/TSV, chosen by extension.
+                 format: str | None = None, source_ra: float | None = None,
+                 source_dec: float | None = None,
+                 time_range: tuple[float, float] | None = None) -> Path:
+    """Write an event list to FITS (GADF EVENTS table) or CSV/TSV, chosen by extension.
 
-    FITS: TIME [s] and ENERGY [TeV] as float64 (``D``), optional MASK (``L``), WEIGHT (``D``),
-    REALIZATION (``K``), RA/DEC [deg] (``D``); header MJDREFI/MJDREFF, TIMESYS, TIMEUNIT,
-    TIMEZERO (= ``meta.timeref_s``), OBJECT, INSTRUME, RA_OBJ, DEC_OBJ, OBS_ID,
-    HDUCLAS1 = 'EVENTS'; the notes as HISTORY cards. CSV: ``# key: value`` metadata lines,
-    a header ``time [s],energy [TeV],...`` and ``%.17g`` values; the ``# num_rows: N`` line
-    lets :func:`read_events` refuse a truncated or edited copy. Both round-trip float64
-    exactly through :func:`read_events`. The data are written as given (no validation).
+    FITS: a GADF DL3 ``EVENTS`` table that gammapy (``gammapy.data.EventList.read``) and astropy
+    (``Table.read``) open: EVENT_ID (``K``), TIME [s], RA, DEC [deg], ENERGY [TeV] (float64
+    ``D``), then MASK (``L``), WEIGHT (``D``), REALIZATION (``K``) where the list has them;
+    header HDUCLASS/HDUDOC/HDUVERS/HDUCLAS1 = 'EVENTS', ORIGIN, CREATOR, TELESCOP, INSTRUME,
+    OBJECT, OBS_ID, TSTART/TSTOP, TELAPSE, ONTIME, LIVETIME, DEADC, MJDREFI/MJDREFF, TIMEUNIT,
+    TIMESYS, TIMEREF, TIMEZERO (= ``meta.timeref_s``), EQUINOX, RADECSYS, RA_OBJ/DEC_OBJ,
+    RA_PNT/DEC_PNT; the notes as HISTORY cards. What the list lacks is a placeholder named in
+    the keyword ``BLFILLED`` (and in COMMENT cards), which :func:`read_events` reads as absent:
+    a list without directions (simulated events) has every event at the source position; no
+    source position: (0, 0) deg; no reference epoch: MJD 51544.5 (J2000.0); no TIMESYS: TT; no
+    instrument: UNKNOWN; no OBS_ID: 0 (:mod:`bayeslag.events.gadf`). CSV: ``# key: value``
+    metadata lines, a header ``time [s],energy [TeV],...`` and ``%.17g`` values; the
+    ``# num_rows: N`` line lets :func:`read_events` refuse a truncated or edited copy. Both
+    round-trip float64 exactly through :func:`read_events`. The data are written as given (no
+    validation).
 
     The file is written atomically: into a temporary file beside ``path``, flushed and
     renamed onto ``path`` only when complete, so an existing file is never touched until its
     replacement is whole, and a failure (a full disk, an error) leaves no partial file.
+
+    Parameters
+    ----------
+    events : EventList
+    path : str or Path
+    overwrite : bool
+        Replace an existing file.
+    format : {'fits', 'dl3', 'gadf', 'csv', 'tsv', 'txt'}, optional
+        Default: from the extension.
+    source_ra, source_dec : float [deg], optional
+        The source position (ICRS) to record, for a list that has none or to replace its own
+        (:func:`set_source_position`: a note says so): FITS ``RA_OBJ``/``DEC_OBJ`` and, for a
+        list without directions, every event's RA/DEC; CSV ``# ra_obj:``/``# dec_obj:``. Both
+        or neither.
+    time_range : (float, float) [s], optional
+        FITS only: the observation start and stop in the list's time frame (e.g. the source
+        card's window ``(t_min, t_max)`` of a simulation), written as ``TSTART``/``TSTOP`` with
+        ``ONTIME = TSTOP - TSTART``; it must enclose every (mask-True) event. Default: the
+        first and last event time (a COMMENT says so).
 
     Raises
     ------
     FileExistsError
         ``path`` exists and ``overwrite`` is False.
     EventListError
-        The format cannot be told from the extension (and ``format`` is not given).
+        The format cannot be told from the extension (and ``format`` is not given); a bad
+        ``source_ra``/``source_dec`` or ``time_range``; ``time_range`` for a CSV file.
 
     Returns
     -------
@@ -346,11 +377,17 @@ def write_events(events: EventList, path: str | os.PathLike[str], overwrite: boo
     fmt = format.lower() if format else (
         "fits" if name.endswith(_FITS_EXTENSIONS) else
         "csv" if name.endswith(_CSV_EXTENSIONS) else None)
-    if fmt in ("fits", "dl3", "gadf"):
-        write_fits(events, p)
-    elif fmt in ("csv", "tsv", "txt"):
-        write_csv(events, p, "\t" if (fmt == "tsv" or ".tsv" in name) else ",")
-    else:
+    if fmt not in ("fits", "dl3", "gadf", "csv", "tsv", "txt"):
         raise EventListError("cannot tell the output format from the extension (use .fits, "
                              ".fits.gz, .csv or .tsv) or pass format=", path=p)
+    if source_ra is not None or source_dec is not None:
+        events = set_source_position(events, source_ra, source_dec,
+                                     what="source_ra/source_dec of write_events")
+    if fmt in ("fits", "dl3", "gadf"):
+        write_fits(events, p, time_range=time_range)
+    else:
+        if time_range is not None:
+            raise EventListError("time_range is written to FITS files only (TSTART/TSTOP); a "
+                                 "CSV file has no place for it", path=p)
+        write_csv(events, p, "\t" if (fmt == "tsv" or ".tsv" in name) else ",")
     return p

@@ -17,7 +17,7 @@ import astropy.units as u
 import numpy as np
 from astropy.utils.exceptions import AstropyWarning
 
-from bayeslag.events.container import EventListError
+from bayeslag.events.errors import EventListError
 
 __all__ = ["convert", "parse_unit", "resolve_unit"]
 

@@ -17,7 +17,7 @@ from typing import Any, Literal
 import astropy.units as u
 import numpy as np
 
-from bayeslag.events.container import EnergyUnitWarning, EventList, EventListError, origin_path
+from bayeslag.events.errors import EnergyUnitWarning, EventListError, origin_path
 
 __all__ = [
     "ENERGY_WARN_HIGH_TEV",
@@ -84,8 +84,8 @@ def scalar_value(value: Any, unit: u.UnitBase, what: str, *, allow_none: bool = 
     return out
 
 
-def validate(events: EventList, *, t_window: tuple[Any, Any] | None = None,
-             e_window: tuple[Any, Any] | None = None, on_bad: OnBad = "raise") -> EventList:
+def validate(events: Any, *, t_window: tuple[Any, Any] | None = None,
+             e_window: tuple[Any, Any] | None = None, on_bad: OnBad = "raise") -> Any:
     """Check an event list for values the likelihood cannot use; raise or drop them, counted.
 
     Checks all rows (mask-False padding included): NaN or infinite times, energies, weights
@@ -98,6 +98,8 @@ def validate(events: EventList, *, t_window: tuple[Any, Any] | None = None,
     Parameters
     ----------
     events : EventList
+        (Typed ``Any``: this module sits below :mod:`bayeslag.events.container`, whose
+        conversions validate what they build, and so does not import it.)
     t_window : (float, float) [s] or None
     e_window : (float, float) [TeV] or None
     on_bad : {'raise', 'drop'}

@@ -346,7 +346,7 @@ def test_truncated_simulated_fits_is_refused(cut, word, command, simulated, tmp_
     """A FITS file shorter than its headers promise: astropy read it with a warning (and the
     data it could); now it is refused with both sizes."""
     data = simulated["fits"].read_bytes()
-    assert len(data) == 3 * 2880  # primary header, EVENTS header, 60 × 16 bytes of data
+    assert len(data) == 4 * 2880  # primary header, EVENTS header (2 blocks: GADF keywords), data
     path = tmp_path / "sim.fits"
     size = len(data) + cut if cut < 0 else cut
     path.write_bytes(data[:size])
