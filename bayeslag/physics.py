@@ -12,6 +12,18 @@ the same rule applied at each outer node. Terms of a card that share an integran
 one integral (:meth:`~bayeslag.cards.DispersionCard.reduced`), so the cost of κ_* grows with
 the number of distinct (power of 1+z, power of HI) pairs, not with the number of terms.
 
+Units at the edge. Every public function that takes a physical value also accepts an astropy
+``Quantity`` and converts it to the documented unit
+(:func:`bayeslag._internal.quantities.as_value`): energies to TeV, the scale Λ to GeV, λ and
+τ to s TeV^-I (I the order), H0 to km s^-1 Mpc^-1, redshifts and κ_* to dimensionless
+numbers. A Quantity of another dimension is refused with an
+``astropy.units.UnitConversionError`` (a ``ValueError``) naming the argument. Plain numbers
+are taken to be in the documented units and pass through untouched (nothing imports astropy
+for them, and ``jax.jit``/``vmap``/``grad`` trace exactly as before; convert Quantities before
+a jitted call, JAX itself would drop their units). Cards may be given by name (``"JP"``) or
+path wherever a :class:`~bayeslag.cards.DispersionCard` is expected, and an astropy
+``FlatLambdaCDM`` wherever a :class:`Cosmology` is (:meth:`Cosmology.from_astropy`).
+
 Validation. :func:`check_kappa` evaluates κ_* of a card in plain numpy (nothing is compiled)
 at the redshifts where a card meets a source and refuses, with a :class:`CardError` naming the
 card file and its dominant term, values that are not finite or exceed :data:`KAPPA_MAX` in
@@ -23,16 +35,20 @@ themselves whenever their inputs are concrete (not traced by ``jax.jit``/``grad`
 from __future__ import annotations
 
 import functools
+import math
+import os
+import warnings
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from bayeslag._internal.config import require_x64
+from bayeslag._internal.quantities import KM_S_MPC, as_value, lag_unit
 from bayeslag._internal.toml import CardError
-from bayeslag.cards import DispersionCard
+from bayeslag.cards import DispersionCard, load
 
 __all__ = [
     "DEFAULT_COSMOLOGY",
@@ -42,6 +58,8 @@ __all__ = [
     "PLANCK_ENERGY_GEV",
     "Z_MAX",
     "Cosmology",
+    "as_card",
+    "as_cosmology",
     "check_kappa",
     "comoving_integral",
     "delay",
@@ -53,6 +71,7 @@ __all__ = [
     "kappa_basis",
     "kappa_star",
     "lambda_from_scale",
+    "lambda_planck",
     "scale_from_lambda",
     "term_integrals",
 ]
@@ -82,6 +101,14 @@ _CHECK_CHUNK = 256  # redshifts per block of check_kappa's nested rule (256 × 6
 class Cosmology(NamedTuple):
     """Flat ΛCDM without radiation: E(z) = sqrt(Ωm (1+z)^3 + ΩΛ) (a JAX pytree).
 
+    Build one with :meth:`flat` (validated; H0 may be an astropy Quantity) or convert an
+    astropy cosmology with :meth:`from_astropy`. The plain constructor ``Cosmology(H0, Om0,
+    Ode0)`` does not check its values, because JAX rebuilds pytrees with tracers, gradients
+    and placeholders as leaves; every function of this module checks a concrete Cosmology
+    where it is used (:func:`as_cosmology`) and refuses, with a ``ValueError`` naming the
+    field, a non-positive or non-finite H0, Ωm outside [0, 1], a non-finite ΩΛ or
+    Ωm + ΩΛ ≠ 1 (the E(z) of PHYSICS.md has no curvature term).
+
     Attributes
     ----------
     H0 : float [km s^-1 Mpc^-1]
@@ -96,34 +123,184 @@ class Cosmology(NamedTuple):
     Ode0: float = 0.685
 
     @classmethod
-    def flat(cls, H0: float = 73.0, Om0: float = 0.315, Ode0: float | None = None) -> Cosmology:
+    def flat(cls, H0: Any = 73.0, Om0: Any = 0.315, Ode0: Any = None) -> Cosmology:
         """A validated flat cosmology; ΩΛ defaults to 1 − Ωm.
 
-        Raises ``ValueError`` for non-finite or non-positive H0, Ωm outside [0, 1], or
-        Ωm + ΩΛ ≠ 1 (the E(z) of PHYSICS.md has no curvature term).
+        Parameters
+        ----------
+        H0 : float [km s^-1 Mpc^-1] or astropy Quantity (any unit of 1/time)
+        Om0, Ode0 : float (dimensionless; Ode0 = 1 − Om0 if omitted)
+
+        Raises
+        ------
+        ValueError
+            For non-finite or non-positive H0, Ωm outside [0, 1], a non-finite ΩΛ, or
+            Ωm + ΩΛ ≠ 1; a Quantity H0 that is not a rate (``UnitConversionError``).
+        TypeError
+            For a value that is not a real number (a string, a bool, None, ...).
         """
-        ode = 1.0 - Om0 if Ode0 is None else Ode0
-        if not np.isfinite(H0) or H0 <= 0:
-            raise ValueError(f"H0 must be a positive number of km/s/Mpc, got {H0!r}")
-        if not (0.0 <= Om0 <= 1.0):
-            raise ValueError(f"Om0 must lie in [0, 1], got {Om0!r}")
-        if not np.isfinite(ode):
-            raise ValueError(f"Ode0 must be a finite number, got {ode!r}")
-        if abs(Om0 + ode - 1.0) > 1e-9:
-            raise ValueError(f"flat ΛCDM needs Om0 + Ode0 = 1, got {Om0} + {ode} = {Om0 + ode}")
-        return cls(float(H0), float(Om0), float(ode))
+        h0 = _real_scalar(as_value(H0, KM_S_MPC, "H0", "the Hubble constant"), "H0")
+        om = _real_scalar(as_value(Om0, "", "Om0"), "Om0")
+        ode = 1.0 - om if Ode0 is None else _real_scalar(as_value(Ode0, "", "Ode0"), "Ode0")
+        _check_cosmology_values(h0, om, ode)
+        return cls(h0, om, ode)
+
+    @classmethod
+    def from_astropy(cls, cosmo: Any) -> Cosmology:
+        """The flat ΛCDM of an astropy cosmology (a ``FlatLambdaCDM``, or flat ``LambdaCDM``).
+
+        E.g. ``Cosmology.from_astropy(FlatLambdaCDM(H0=70, Om0=0.3, Tcmb0=0))``. H0 and Ωm
+        are taken over and ΩΛ = 1 − Ωm: bayeslag's E(z) has no radiation and no neutrino term
+        (PHYSICS.md). If the astropy cosmology has radiation or neutrinos (Tcmb0 > 0, so
+        Ogamma0 + Onu0 > 0) they are ignored, their density goes to ΩΛ, and a ``UserWarning``
+        says so with the largest relative difference of E(z) from astropy's on
+        0 ≤ z ≤ :data:`Z_MAX` (for Planck18, whose Onu0 includes a 0.06 eV neutrino:
+        −0.1 % at z = 0.5, −0.17 % at z = 1, −0.5 % at z = 20). With Tcmb0 = 0 the two
+        E(z) agree to round-off.
+
+        Raises
+        ------
+        TypeError
+            For an object that is not an astropy cosmology.
+        ValueError
+            For a curved cosmology (Ω_k ≠ 0) or dark energy that is not a cosmological
+            constant (w ≠ −1, e.g. ``FlatwCDM``).
+        """
+        module = type(cosmo).__module__ or ""
+        if not module.startswith("astropy.cosmology"):
+            raise TypeError(f"Cosmology.from_astropy needs an astropy cosmology "
+                            f"(astropy.cosmology.FlatLambdaCDM), got {type(cosmo).__name__}")
+        from astropy.cosmology import LambdaCDM
+
+        kind = type(cosmo).__name__
+        name = f"astropy cosmology {cosmo.name} ({kind})" if cosmo.name else f"astropy {kind}"
+        if not isinstance(cosmo, LambdaCDM):
+            raise ValueError(f"{name} has dark energy other than a "
+                             "cosmological constant; bayeslag's E(z) is flat ΛCDM (w = −1): "
+                             "give a FlatLambdaCDM")
+        if abs(float(cosmo.Ok0)) > 1e-9:
+            raise ValueError(f"{name} is curved (Ok0 = {float(cosmo.Ok0):g}); bayeslag's E(z) "
+                             "is flat: give a FlatLambdaCDM")
+        h0 = float(cosmo.H0.to_value(KM_S_MPC))
+        om = float(cosmo.Om0)
+        radiation = float(cosmo.Ogamma0) + float(cosmo.Onu0)
+        if radiation > 0.0:
+            zs = np.linspace(0.0, Z_MAX, 401)
+            ours = np.sqrt(om * (1.0 + zs) ** 3 + (1.0 - om))
+            worst = float(np.max(np.abs(ours / np.asarray(cosmo.efunc(zs)) - 1.0)))
+            warnings.warn(f"{name} has radiation/neutrinos (Tcmb0 = {cosmo.Tcmb0}, "
+                          f"Ogamma0 + Onu0 = {radiation:.3g}); bayeslag's flat ΛCDM ignores "
+                          f"them and uses H0 = {h0:g}, Om0 = {om:g}, Ode0 = 1 - Om0 = "
+                          f"{1.0 - om:g}: E(z) differs from astropy's by up to {worst:.2g} "
+                          f"(relative) for z <= {Z_MAX:g}", UserWarning, stacklevel=2)
+        return cls.flat(h0, om)
+
+
+def _real_scalar(x: Any, name: str) -> float:
+    """``x`` as a Python float, or TypeError naming ``name`` (strings, bools, None refused)."""
+    if isinstance(x, str | bytes | bool | np.bool_) or x is None:
+        raise TypeError(f"{name} must be a real number, got {type(x).__name__} {x!r}")
+    try:
+        value = np.asarray(x)
+        if value.ndim or not np.isrealobj(value) or value.dtype.kind not in "iuf":
+            raise TypeError
+        return float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {type(x).__name__} {x!r}") from None
+
+
+def _check_cosmology_values(H0: Any, Om0: Any, Ode0: Any, where: str = "") -> None:
+    """ValueError naming the field for a cosmology outside flat ΛCDM (any array shapes)."""
+    h0, om, ode = (np.asarray(v, dtype=np.float64) for v in (H0, Om0, Ode0))
+    if not np.all(np.isfinite(h0) & (h0 > 0.0)):
+        raise ValueError(f"{where}H0 must be a positive, finite number of km/s/Mpc, got {H0!r}")
+    if not np.all((om >= 0.0) & (om <= 1.0)):
+        raise ValueError(f"{where}Om0 must lie in [0, 1], got {Om0!r}")
+    if not np.all(np.isfinite(ode)):
+        raise ValueError(f"{where}Ode0 must be a finite number, got {Ode0!r}")
+    if np.any(np.abs(om + ode - 1.0) > 1e-9):
+        raise ValueError(f"flat ΛCDM needs {where}Om0 + {where}Ode0 = 1, got {om} + {ode} = "
+                         f"{om + ode} (bayeslag's E(z) has no curvature term)")
 
 
 DEFAULT_COSMOLOGY = Cosmology()
 
 
+def as_cosmology(cosmo: Any, name: str = "cosmo") -> Cosmology:
+    """``cosmo`` as a checked :class:`Cosmology` (what every function here does with it).
+
+    A traced Cosmology (inside ``jax.jit``/``grad``/``vmap``) is returned untouched. A
+    concrete one has its Quantity fields converted (H0 to km/s/Mpc) and its values checked
+    as by :meth:`Cosmology.flat`; an astropy cosmology is converted by
+    :meth:`Cosmology.from_astropy` (with its warning if it has radiation).
+
+    Raises
+    ------
+    ValueError
+        For values outside flat ΛCDM (the message names ``cosmo.H0``, ``cosmo.Om0``, ...).
+    TypeError
+        For anything else (a dict, a tuple, a string, None, ...).
+    """
+    if cosmo is DEFAULT_COSMOLOGY:
+        return cosmo
+    if isinstance(cosmo, Cosmology):
+        if all(type(v) is float for v in cosmo):  # the common case, checked in plain Python
+            h0, om, ode = cosmo
+            if (math.isfinite(h0) and h0 > 0.0 and 0.0 <= om <= 1.0 and math.isfinite(ode)
+                    and abs(om + ode - 1.0) <= 1e-9):
+                return cosmo
+        if not _concrete(cosmo):
+            return cosmo
+        fields = (as_value(cosmo.H0, KM_S_MPC, f"{name}.H0", "the Hubble constant"),
+                  as_value(cosmo.Om0, "", f"{name}.Om0"), as_value(cosmo.Ode0, "", f"{name}.Ode0"))
+        for field, value in zip(cosmo._fields, fields, strict=True):
+            if isinstance(value, str | bytes | bool | np.bool_) or value is None:
+                raise TypeError(f"{name}.{field} must be a real number, got "
+                                f"{type(value).__name__} {value!r}")
+            try:
+                np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TypeError(f"{name}.{field} must be a real number, got "
+                                f"{type(value).__name__} {value!r}") from None
+        _check_cosmology_values(*fields, where=f"{name}.")
+        if any(a is not b for a, b in zip(fields, cosmo, strict=True)):
+            cosmo = Cosmology(*fields)
+        return cosmo
+    if (type(cosmo).__module__ or "").startswith("astropy.cosmology"):
+        return Cosmology.from_astropy(cosmo)
+    raise TypeError(f"{name} must be a bayeslag Cosmology (e.g. Cosmology.flat(H0=70, Om0=0.3)) "
+                    f"or an astropy FlatLambdaCDM, got {type(cosmo).__name__}")
+
+
+def as_card(card: Any, name: str = "card") -> DispersionCard:
+    """A :class:`~bayeslag.cards.DispersionCard` from a card, a built-in name or a path.
+
+    Names and paths go through :func:`bayeslag.cards.load` (a KeyError listing the built-in
+    names for an unknown one); anything else is a TypeError.
+    """
+    if isinstance(card, DispersionCard):
+        return card
+    if isinstance(card, str | os.PathLike):
+        return load(card)
+    raise TypeError(f"{name} must be a DispersionCard, a built-in card name (e.g. 'JP') or the "
+                    f"path of a card file, got {type(card).__name__}")
+
+
+def _z(z: Any, name: str = "z") -> Any:
+    return as_value(z, "", name, "the redshift, dimensionless")
+
+
 def hubble_rate(H0: float | jax.Array) -> jax.Array:
-    """H0 in s^-1 from H0 in km s^-1 Mpc^-1."""
-    return jnp.asarray(H0) / MPC_KM
+    """H0 in s^-1 from H0 in km s^-1 Mpc^-1 (or an astropy Quantity of a rate)."""
+    return jnp.asarray(as_value(H0, KM_S_MPC, "H0", "the Hubble constant")) / MPC_KM
 
 
 def efunc(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY) -> jax.Array:
     """E(z) = H(z)/H0 = sqrt(Ωm (1+z)^3 + ΩΛ)."""
+    return _efunc(_z(z), as_cosmology(cosmo))
+
+
+def _efunc(z: jax.Array, cosmo: Cosmology) -> jax.Array:
     return jnp.sqrt(cosmo.Om0 * (1.0 + z) ** 3 + cosmo.Ode0)
 
 
@@ -146,14 +323,22 @@ def _nodes(z: jax.Array, num_nodes: int) -> tuple[jax.Array, jax.Array]:
 def comoving_integral(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY,
                       num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
     """H0 · I(z) = ∫_0^z dz'/E(z') (dimensionless; H0·c⁻¹ × comoving distance)."""
+    return _comoving_integral(_z(z), as_cosmology(cosmo), num_nodes)
+
+
+def _comoving_integral(z: jax.Array, cosmo: Cosmology, num_nodes: int) -> jax.Array:
     nodes, weights = _nodes(z, num_nodes)
-    return jnp.sum(weights / efunc(nodes, cosmo), axis=-1)
+    return jnp.sum(weights / _efunc(nodes, cosmo), axis=-1)
 
 
 def hi_function(z: jax.Array, cosmo: Cosmology = DEFAULT_COSMOLOGY,
                 num_nodes: int = DEFAULT_NUM_NODES) -> jax.Array:
     """HI(z) = H(z) · I(z) = E(z) ∫_0^z dz'/E(z') (dimensionless, paper sec. II.C)."""
-    return efunc(z, cosmo) * comoving_integral(z, cosmo, num_nodes)
+    return _hi_function(_z(z), as_cosmology(cosmo), num_nodes)
+
+
+def _hi_function(z: jax.Array, cosmo: Cosmology, num_nodes: int) -> jax.Array:
+    return _efunc(z, cosmo) * _comoving_integral(z, cosmo, num_nodes)
 
 
 def term_integrals(z: jax.Array, exponents: tuple[tuple[int, int], ...],
@@ -164,15 +349,20 @@ def term_integrals(z: jax.Array, exponents: tuple[tuple[int, int], ...],
     Returns an array of shape ``z.shape + (len(exponents),)``. Repeated pairs are integrated
     once (the cost grows with the number of distinct pairs).
     """
+    return _term_integrals(_z(z), exponents, as_cosmology(cosmo), num_nodes)
+
+
+def _term_integrals(z: jax.Array, exponents: tuple[tuple[int, int], ...], cosmo: Cosmology,
+                    num_nodes: int) -> jax.Array:
     z = jnp.asarray(z, dtype=jnp.float64)
     exponents = tuple(exponents)
     position: dict[tuple[int, int], int] = {}
     for e in exponents:
         position.setdefault(e, len(position))
     nodes, weights = _nodes(z, num_nodes)
-    inv_e = 1.0 / efunc(nodes, cosmo)
+    inv_e = 1.0 / _efunc(nodes, cosmo)
     one_plus = 1.0 + nodes
-    hi = hi_function(nodes, cosmo, num_nodes) if any(q for _, q in exponents) else None
+    hi = _hi_function(nodes, cosmo, num_nodes) if any(q for _, q in exponents) else None
     cols = []
     for a, q in position:
         integrand = inv_e * one_plus ** a
@@ -212,7 +402,8 @@ def kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology = DEFAULT_C
     Parameters
     ----------
     z : array [dimensionless]
-    card : DispersionCard (static)
+    card : DispersionCard (static), or a built-in card name or card file path
+    cosmo : Cosmology (or an astropy FlatLambdaCDM)
 
     Returns
     -------
@@ -222,15 +413,16 @@ def kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology = DEFAULT_C
         One function of z per parameter.
     """
     require_x64()
+    z, card, cosmo = _z(z), as_card(card), as_cosmology(cosmo)
     if _concrete(z, cosmo):
-        check_kappa(card, z, cosmo=cosmo, basis=True)
+        _check_kappa(card, z, None, cosmo, basis=True)
     return _kappa_basis(z, card, cosmo, num_nodes)
 
 
 def _kappa_basis(z: jax.Array, card: DispersionCard, cosmo: Cosmology, num_nodes: int
                  ) -> tuple[jax.Array, jax.Array]:
     exponents, matrix = card.reduced()
-    ints = term_integrals(z, exponents, cosmo, num_nodes)
+    ints = _term_integrals(z, exponents, cosmo, num_nodes)
     full = ints @ jnp.asarray(matrix)
     return full[..., 0], full[..., 1:]
 
@@ -246,12 +438,12 @@ def kappa_star(z: jax.Array, card: DispersionCard,
     Parameters
     ----------
     z : array [dimensionless]
-        Redshift(s); any shape.
-    card : DispersionCard
+        Redshift(s); any shape (or a dimensionless astropy Quantity).
+    card : DispersionCard, or a built-in card name (``"JP"``) or card file path
         The lag-redshift model (static under jit).
     params : mapping, sequence or array, optional
         Values of the card's parameters (e.g. η1, η2, η3); the card's defaults if omitted.
-    cosmo : Cosmology
+    cosmo : Cosmology (or an astropy FlatLambdaCDM, :meth:`Cosmology.from_astropy`)
 
     Returns
     -------
@@ -263,11 +455,20 @@ def kappa_star(z: jax.Array, card: DispersionCard,
         For concrete (not traced) inputs where κ_* is not finite or exceeds
         :data:`KAPPA_MAX` (:func:`check_kappa`).
     ValueError
-        For a concrete redshift outside [0, :data:`Z_MAX`].
+        For a concrete redshift outside [0, :data:`Z_MAX`], a Quantity z that is not
+        dimensionless (``UnitConversionError``), or a concrete cosmology outside flat ΛCDM.
+    KeyError
+        For an unknown card name (the message lists the built-in names).
+
+    Examples
+    --------
+    >>> round(float(kappa_star(0.5, "JP")), 4)  # doctest: +SKIP
+    0.5433
     """
     require_x64()
+    z, card, cosmo = _z(z), as_card(card), as_cosmology(cosmo)
     if _concrete(z, params, cosmo):
-        check_kappa(card, z, params, cosmo)
+        _check_kappa(card, z, params, cosmo)
     theta = _theta(card, params)
     offset, basis = _kappa_basis(z, card, cosmo, num_nodes)
     return offset + basis @ theta
@@ -324,7 +525,7 @@ def check_kappa(card: DispersionCard, z: float | Sequence[float] | np.ndarray,
 
     Parameters
     ----------
-    card : DispersionCard
+    card : DispersionCard, or a built-in card name or card file path
     z : float or array [dimensionless]
         Redshift(s), each finite and in [0, :data:`Z_MAX`].
     params : mapping or sequence, optional
@@ -352,6 +553,12 @@ def check_kappa(card: DispersionCard, z: float | Sequence[float] | np.ndarray,
         finite or |κ_*| > :data:`KAPPA_MAX`, or (``nonzero``) naming ``terms`` where
         |κ_*| < :data:`KAPPA_MIN`.
     """
+    return _check_kappa(as_card(card), _z(z), params, as_cosmology(cosmo), nonzero=nonzero,
+                        basis=basis, source=source)
+
+
+def _check_kappa(card: DispersionCard, z: Any, params: Any, cosmo: Cosmology, *,
+                 nonzero: bool = False, basis: bool = False, source: str = "") -> np.ndarray:
     zs = np.asarray(z, dtype=np.float64)
     flat = zs.reshape(-1)
     at = f" (the redshift of source '{source}')" if source else ""
@@ -418,6 +625,10 @@ def delay(energy: jax.Array, lam: jax.Array, kappa: jax.Array, order: int,
     e_ref : float [TeV]
         Reference energy; 0 unless the source card says otherwise.
     """
+    energy = as_value(energy, "TeV", "energy", "the photon energy")
+    lam = as_value(lam, lag_unit(order), "lam", f"λ of an order-{order} card")
+    kappa = as_value(kappa, "", "kappa", "κ_*, dimensionless")
+    e_ref = as_value(e_ref, "TeV", "e_ref", "the reference energy")
     factor = 0.5 * (order + 1)
     return lam * kappa * factor * (energy ** order - jnp.asarray(e_ref) ** order)
 
@@ -443,7 +654,10 @@ def intrinsic_delay(energy: jax.Array, tau: jax.Array, z: jax.Array, order: int,
     e_ref : float [TeV]
         Observed reference energy (the source card's ``e_ref``).
     """
-    stretch = 1.0 + jnp.asarray(z)
+    energy = as_value(energy, "TeV", "energy", "the photon energy")
+    tau = as_value(tau, lag_unit(order), "tau", f"the intrinsic lag of order {order}")
+    e_ref = as_value(e_ref, "TeV", "e_ref", "the reference energy")
+    stretch = 1.0 + jnp.asarray(_z(z))
     return stretch * tau * ((energy * stretch) ** order - (jnp.asarray(e_ref) * stretch) ** order)
 
 
@@ -454,21 +668,44 @@ def intrinsic_mu(tau: jax.Array, z: jax.Array, order: int) -> jax.Array:
     total lag is that of :func:`delay` at μ = λκ_*(z) + μ_int: the likelihood needs no new
     function, only a shifted μ.
     """
-    return 2.0 * (1.0 + jnp.asarray(z)) ** (order + 1) * jnp.asarray(tau) / (order + 1)
+    tau = as_value(tau, lag_unit(order), "tau", f"the intrinsic lag of order {order}")
+    return 2.0 * (1.0 + jnp.asarray(_z(z))) ** (order + 1) * jnp.asarray(tau) / (order + 1)
 
 
 def lambda_from_scale(scale_gev: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:
-    """λ = 1 / (H0 Λ^I) [s TeV^-I] for a scale Λ [GeV] (positive: the subluminal sign)."""
-    scale_tev = jnp.asarray(scale_gev) * _TEV_PER_GEV
+    """λ = 1 / (H0 Λ^I) [s TeV^-I] for a scale Λ [GeV] (positive: the subluminal sign).
+
+    Parameters
+    ----------
+    scale_gev : float or array [GeV], or an astropy Quantity of energy
+        The scale Λ (e.g. ``1.22e19`` or ``1.22e16 * u.TeV``).
+    order : int
+        Order I of the MDR.
+    H0 : float [km s^-1 Mpc^-1], or an astropy Quantity of a rate
+
+    Raises
+    ------
+    astropy.units.UnitConversionError
+        (a ``ValueError``) for a Quantity Λ that is not an energy or H0 that is not a rate.
+    """
+    scale = as_value(scale_gev, "GeV", "scale_gev", "the scale Λ")
+    scale_tev = jnp.asarray(scale) * _TEV_PER_GEV
     return 1.0 / (hubble_rate(H0) * scale_tev ** order)
 
 
 def scale_from_lambda(lam: float | jax.Array, order: int, H0: float = 73.0) -> jax.Array:
     """Λ = (H0 |λ|)^(-1/I) [GeV] for a lag parameter λ [s TeV^-I]; λ = 0 gives +inf.
 
+    ``lam`` may be an astropy Quantity of unit time / energy^I (``34.6 * u.s / u.TeV``;
+    ``34.6 * u.s / u.GeV`` is 1000 times that for I = 1) and ``H0`` one of a rate; a Quantity
+    of another dimension (e.g. s/TeV for I = 2) is refused with an
+    ``astropy.units.UnitConversionError`` (a ``ValueError``) naming the argument.
+
     Concrete (not traced) input is computed in numpy and returned as a numpy value (the same
     float64 formula, without a device round trip); traced input stays in JAX.
     """
+    lam = as_value(lam, lag_unit(order), "lam", f"λ of an order-{order} card")
+    H0 = as_value(H0, KM_S_MPC, "H0", "the Hubble constant")
     if _concrete(lam, H0):
         with np.errstate(divide="ignore"):
             rate = np.asarray(H0, dtype=np.float64) / MPC_KM
@@ -481,5 +718,8 @@ def scale_from_lambda(lam: float | jax.Array, order: int, H0: float = 73.0) -> j
 
 
 def lambda_planck(order: int = 1, H0: float = 73.0) -> float:
-    """λ for Λ = E_P (34.6 s/TeV for I = 1 and H0 = 73; the paper's 36 s/TeV is H0 = 70)."""
+    """λ for Λ = E_P (34.6 s/TeV for I = 1 and H0 = 73; the paper's 36 s/TeV is H0 = 70).
+
+    ``H0`` in km s^-1 Mpc^-1 or an astropy Quantity of a rate.
+    """
     return float(lambda_from_scale(PLANCK_ENERGY_GEV, order, H0))
