@@ -568,10 +568,15 @@ def full_json(result: Comparison) -> dict[str, Any]:
 
 
 def reading_changes(result: Comparison) -> dict[str, bool]:
-    """Per model, whether the Jeffreys reading of ln B vs the reference changes between priors."""
+    """Per model, whether the Jeffreys reading of ln B vs the reference changes between priors.
+
+    The reading's words (band and favoured card), not its text: the text carries |ln B|, which
+    differs between priors even where the reading does not.
+    """
     by_model: dict[str, set[str]] = {}
     for row in result.sensitivity:
         if row["model"] == result.reference:
             continue
-        by_model.setdefault(row["model"], set()).add(row["reading"])
+        words = row["reading"].split(" (|ln B|")[0]
+        by_model.setdefault(row["model"], set()).add(words)
     return {m: len(r) > 1 for m, r in by_model.items()}

@@ -124,3 +124,19 @@ def test_compare_bad_input(tmp_path):
         compare_models(pairs, ["JP", "JP2"], methods=["quadrature"])
     with pytest.raises(KeyError, match="NoSuchCard"):
         compare_models(pairs, ["JP", "NoSuchCard"], methods=["quadrature"])
+
+
+def test_reading_changes_compares_the_reading_not_its_number():
+    """Two priors that give 'very strong evidence for JP' with different |ln B| do not change
+    the conclusion; a move from 'positive' to 'strong' does (the rows' words, from
+    jeffreys_reading)."""
+    from types import SimpleNamespace
+
+    from bayeslag.compare import reading_changes
+    from bayeslag.evidence.bayes_factors import jeffreys_reading
+
+    rows = [{"model": "JP", "reading": ""}]
+    rows += [{"model": "DSR2", "reading": jeffreys_reading(x, ("JP", "DSR2"))} for x in (7., 9.)]
+    rows += [{"model": "SpaM", "reading": jeffreys_reading(x, ("JP", "SpaM"))} for x in (2., 4.)]
+    out = reading_changes(SimpleNamespace(sensitivity=rows, reference="JP"))
+    assert out == {"DSR2": False, "SpaM": True}
