@@ -46,6 +46,7 @@ from bayeslag.physics import (
     DEFAULT_COSMOLOGY,
     PLANCK_ENERGY_GEV,
     Cosmology,
+    as_cosmology,
     check_kappa,
     kappa_star,
     scale_from_lambda,
@@ -590,6 +591,7 @@ def profile_scan(datasets: Sequence[tuple[EventData, SourceCard | str]],
         The same grid and values as ``lag_limits(...).profile``; check it with
         :func:`scan_warnings`.
     """
+    cosmo = as_cosmology(cosmo)
     st = _setup(datasets, model, params, cosmo, num_grid, span)
     if len(st.datas) == 1:
         values = _source_scan_jit(st.datas[0], st.models[0], st.card.order, st.grid)
@@ -652,6 +654,7 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
     ProfileError
         −2 ln L is +inf/NaN on the whole scan (no λ_min exists).
     """
+    cosmo = as_cosmology(cosmo)
     st = _setup(datasets, model, params, cosmo, num_grid, span)
     order = st.card.order
     if len(st.datas) == 1:
@@ -692,6 +695,7 @@ def lag_limits_many(datasets: Sequence[tuple[EventData, SourceCard | str]],
     list of LagLimits
         One per card, in the order of ``models``.
     """
+    cosmo = as_cosmology(cosmo)
     cards = [load(m) for m in models]
     names = [c.name for c in cards]
     if len(set(names)) != len(names):
@@ -805,6 +809,7 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
     reports. Use :func:`lag_limits` for a single published data set.
     """
     require_x64()
+    cosmo = as_cosmology(cosmo)
     cards = [load(m) for m in models]
     orders = {c.order for c in cards}
     if len(orders) != 1:
