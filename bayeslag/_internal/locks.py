@@ -35,6 +35,7 @@ import contextlib
 import datetime
 import json
 import os
+import shlex
 import socket
 import sys
 import time
@@ -131,7 +132,7 @@ class RunLock:
         return {"format": _FORMAT, "pid": os.getpid(), "host": socket.gethostname(),
                 "started": stamp.strftime("%Y-%m-%dT%H:%M:%SZ"), "started_unix": now,
                 "process_start": _process_start(os.getpid()),
-                "command": " ".join(sys.argv)[:2000], "config_hash": self.config_hash,
+                "command": shlex.join(sys.argv)[:2000], "config_hash": self.config_hash,
                 "token": uuid.uuid4().hex}
 
     def _read(self) -> tuple[bytes | None, dict[str, Any] | None]:

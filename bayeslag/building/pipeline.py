@@ -27,6 +27,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import os
+import shlex
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -392,8 +393,8 @@ def build_source(source: SourceEvents | EventList, config: BuildConfig, *,
     if provenance:
         offset = sel.reference_offset(events)
         prov = _clean({
-            "command": " ".join(["bayeslag", *(command if command is not None
-                                              else sys.argv[1:])]),
+            "command": shlex.join(["bayeslag", *(command if command is not None
+                                                else sys.argv[1:])]),
             "bayeslag_version": _version(),
             "git_revision": git_revision(),
             "events": {"origin": events.meta.origin, "paths": [str(p) for p in source.paths],

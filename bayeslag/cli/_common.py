@@ -240,8 +240,11 @@ def set_host_devices(num_chains: int) -> None:
 
 def add_cosmology_options(p: argparse.ArgumentParser) -> None:
     """``--H0`` and ``--Om0`` (flat ΛCDM)."""
-    p.add_argument("--H0", type=finite_float, default=73.0, help="Hubble constant [km/s/Mpc] (73)")
-    p.add_argument("--Om0", type=finite_float, default=0.315, help="matter density (0.315); flat")
+    p.add_argument("--H0", type=finite_float, default=73.0, metavar="KM_S_MPC",
+                   help="Hubble constant H0 [km/s/Mpc]; λ = 1/(H0 Λ^I), so Λ limits scale "
+                   "as H0^(-1/I)")
+    p.add_argument("--Om0", type=finite_float, default=0.315, metavar="OMEGA_M",
+                   help="matter density Ωm of flat ΛCDM (ΩΛ = 1 − Ωm)")
 
 
 def add_intrinsic_options(p: argparse.ArgumentParser) -> None:
@@ -284,18 +287,19 @@ def add_event_options(p: argparse.ArgumentParser, *, pairs: bool = True) -> None
         p.add_argument("--source", action=_OrderedAppend, metavar="NAME|CARD.toml",
                        help="source card of the preceding --events (the same number of "
                        "--events and --source pair them one to one, in order)")
-    p.add_argument("--realization", type=int, default=None,
-                   help="realisation to analyse in a multi-realisation simulator file")
+    p.add_argument("--realization", type=int, default=None, metavar="K",
+                   help="realisation to analyse in a multi-realisation simulator file "
+                   "(required for such a file)")
     p.add_argument("--on-outside", choices=("raise", "drop"), default="raise",
                    help="events outside the source window: error (default) or drop, counted")
     p.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
                    help="rows with NaN/inf times or non-positive energies: error (default) or "
                    "drop, counted")
-    p.add_argument("--time-unit", default=None,
-                   help="unit of the time column if the file has none")
-    p.add_argument("--energy-unit", default=None,
-                   help="unit of the energy column if the file has none")
-    p.add_argument("--direction-unit", default=None,
+    p.add_argument("--time-unit", default=None, metavar="UNIT",
+                   help="unit of the time column if the file has none (e.g. s)")
+    p.add_argument("--energy-unit", default=None, metavar="UNIT",
+                   help="unit of the energy column if the file has none (e.g. TeV, MeV)")
+    p.add_argument("--direction-unit", default=None, metavar="UNIT",
                    help="unit of the RA/DEC columns of a CSV whose header has none (e.g. deg)")
     # The selection options (--ra/--dec, the ON-region centre and the source position set on
     # files that give none, see read_event_file; --on-region, --reference-time, --t-window,
@@ -620,9 +624,11 @@ def profile_scan_warnings(pairs: Sequence[tuple[Any, Any]], models: Sequence[Any
 
 def warn_now(command: str, notes: Sequence[str]) -> None:
     """Print WARNING notes to stderr at once (before a long run), one line each."""
+    from bayeslag.cli._progress import write_line
+
     for note in notes:
         text = note[len("WARNING: "):] if note.startswith("WARNING: ") else note
-        print(f"bayeslag {command}: warning: {text}", file=sys.stderr)
+        write_line(f"bayeslag {command}: warning: {text}", sys.stderr)
 
 
 def check_outputs(paths: Sequence[Any], overwrite: bool, option: str) -> None:

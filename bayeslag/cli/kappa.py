@@ -17,18 +17,30 @@ from bayeslag.cli._common import (
     print_json,
     table,
 )
+from bayeslag.cli._help import add_command
 
 __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``kappa`` sub-command."""
-    p = sub.add_parser("kappa", help="κ_*(z) of a card, or the paper's Fig. 1 (--plot)")
+    p = add_command(sub, "kappa", help="κ_*(z) of a card, or the paper's Fig. 1 (--plot)",
+                    description="The dimensionless light-distance function κ_*(z) = H0 κ(z) "
+                    "of a dispersion card at the given redshifts, or the paper's Fig. 1 "
+                    "(--plot).",
+                    examples=[("κ_* of DSR2 at three redshifts",
+                               "bayeslag kappa --model DSR2 --z 0.1,0.5,1"),
+                              ("a card parameter set, another cosmology",
+                               "bayeslag kappa --model DSR --z 1 --param eta3=1 --H0 70"),
+                              ("Fig. 1 as fig1.png and fig1.pdf",
+                               "bayeslag kappa --plot fig1.png")])
     p.add_argument("--model", action="append", metavar="NAME|CARD.toml",
-                   help="built-in card name or path to a card (repeat for --plot)")
+                   help="built-in card name or path to a card (repeat for --plot; default "
+                   "with --plot: the paper's six cards)")
     p.add_argument("--z", action="append", metavar="Z", help="redshift (repeat, or comma list)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="value of a card parameter, e.g. eta3=1")
+                   help="value of a card parameter, e.g. eta3=1 (repeatable; default: the "
+                   "card's defaults)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PATH",
                    help="write Fig. 1 (κ_* of the six paper models) as PNG and PDF")
@@ -62,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             load(m)  # fail before drawing if a name is unknown
         paths = plot_kappa(args.plot, models=models, cosmo=cosmo)
         write_provenance(Path(args.plot).with_name(Path(args.plot).stem + ".provenance.json"),
+                         getattr(args, "argv", None),
                          config={"models": models, "H0": cosmo.H0, "Om0": cosmo.Om0,
                                  "Ode0": cosmo.Ode0})
         if not args.z:

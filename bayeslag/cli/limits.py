@@ -16,21 +16,43 @@ from bayeslag.cli._common import (
     params,
     print_json,
 )
+from bayeslag.cli._format import (
+    SIGMA_PER_HALF_WIDTH_95,
+    format_group,
+    format_scale,
+    significant_digits,
+)
+from bayeslag.cli._help import add_command
 from bayeslag.cli._selection import add_selection_options, apply_selection_args
 
-__all__ = ["card_params", "model_cards", "print_notes", "profile_csv", "register", "run"]
+__all__ = ["card_params", "interval_sigma", "model_cards", "print_notes", "profile_csv",
+           "register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``limits`` sub-command."""
-    p = sub.add_parser("limits", help="frequentist λ_min and 95 %% limits (the paper's method)")
+    p = add_command(sub, "limits", help="frequentist λ_min and 95 %% limits (the paper's "
+                    "method)",
+                    description="The paper's frequentist analysis: the profile −2 ln L(λ), "
+                    "its minimum λ_min and the 95 %% limits where it rises by 3.84, and the "
+                    "limits on Λ (in GeV and in units of E_P) for subluminal and superluminal "
+                    "lags. Printed numbers are rounded to the interval's precision; --json "
+                    "keeps every digit.",
+                    examples=[("the limits of GRB 090510 under three cards",
+                               "bayeslag limits --events grb.fits --source grb090510_lat "
+                               "--model JP,SpaM,DSR2"),
+                              ("two sources combined, the profile written as CSV",
+                               "bayeslag limits --events grb.fits --source grb090510_lat "
+                               "--events mkn501.fits --source mkn501_magic2005 --model JP "
+                               "--profile-out profile.csv")])
     p.add_argument("--model", required=True, action="append", metavar="NAME|CARD.toml[,...]",
                    help="dispersion card(s): a name or a card file; several as a comma list "
                    "(--model JP,SpaM,RekaP,CInd,DSR1,DSR2) or repeated; one source is profiled "
                    "once in μ = λκ for all of them")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
-                   help="a card parameter's value; with several cards it applies to every card "
-                   "that has the parameter")
+                   help="a card parameter's value (repeatable; default: the card's "
+                   "defaults); with several cards it applies to every card that has the "
+                   "parameter")
     add_event_options(p)
     add_selection_options(p)
     p.add_argument("--profile-out", metavar="PATH", default=None,
@@ -41,10 +63,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_cosmology_options(p)
     p.set_defaults(run_command=run)
-
-
-def _fmt(x: float | None) -> str:
-    return "unbounded" if x is None else f"{x:.6g}"
 
 
 def profile_csv(result: Any) -> str:
@@ -150,16 +168,36 @@ def card_params(cards: list[Any], given: dict[str, float]) -> dict[str, dict[str
     return {k: v for k, v in out.items() if v}
 
 
+def interval_sigma(lam_min: float | None, low: float | None, high: float | None
+                   ) -> float | None:
+    """σ of λ from the 3.84 interval: its half-width / 1.96 (one side if one is unbounded)."""
+    if lam_min is None:
+        return None
+    if low is not None and high is not None:
+        return 0.5 * (high - low) / SIGMA_PER_HALF_WIDTH_95
+    side = high if high is not None else low
+    return None if side is None else abs(side - lam_min) / SIGMA_PER_HALF_WIDTH_95
+
+
 def _print_result(result: Any) -> None:
+    """λ_min and the limits at the decimal place of σ's second digit; Λ in GeV and E_P."""
+    from bayeslag.physics import PLANCK_ENERGY_GEV
+
+    low, high = result.lambda_lim_low, result.lambda_lim_high
+    sigma = interval_sigma(result.lambda_min, low, high)
+    lam_min, lo, hi, *cross = format_group(
+        [result.lambda_min, low, high, *result.crossings], sigma)
     print(f"model {result.model} (order {result.order}), sources: {', '.join(result.sources)}, "
           f"{result.num_events} events, H0 = {result.H0:g}")
-    print(f"  lambda_min      = {_fmt(result.lambda_min)} s/TeV^{result.order}")
-    print(f"  lambda_lim_low  = {_fmt(result.lambda_lim_low)}")
-    print(f"  lambda_lim_high = {_fmt(result.lambda_lim_high)}")
-    print(f"  Lambda > {_fmt(result.Lambda_limit_subluminal_GeV)} GeV "
-          f"({_fmt(result.Lambda_limit_subluminal_EP)} E_P) subluminal")
-    print(f"  Lambda > {_fmt(result.Lambda_limit_superluminal_GeV)} GeV "
-          f"({_fmt(result.Lambda_limit_superluminal_EP)} E_P) superluminal")
+    print(f"  lambda_min      = {lam_min} s/TeV^{result.order}"
+          + (f" (σ ≈ {format_group([sigma], sigma)[0]} from the interval)"
+             if sigma is not None else ""))
+    print(f"  lambda_lim_low  = {lo}")
+    print(f"  lambda_lim_high = {hi}")
+    for text, gev, side in ((hi, result.Lambda_limit_subluminal_GeV, "subluminal"),
+                            (lo, result.Lambda_limit_superluminal_GeV, "superluminal")):
+        print(f"  Lambda > {format_scale(gev, PLANCK_ENERGY_GEV, significant_digits(text))} "
+              f"{side}")
     if len(result.crossings) > 2:
-        print(f"  crossings of L_min + 3.84: {', '.join(f'{c:.6g}' for c in result.crossings)}")
+        print(f"  crossings of L_min + 3.84: {', '.join(cross)}")
     print_notes(result.notes)

@@ -28,6 +28,8 @@ from bayeslag.cli import (
     sources,
 )
 from bayeslag.cli._common import CLIError, cli_message
+from bayeslag.cli._help import HelpFormatter, examples_text
+from bayeslag.cli._progress import write_line
 
 __all__ = ["COMMANDS", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OS", "EXIT_USAGE",
            "build_parser", "main"]
@@ -63,13 +65,27 @@ COMMANDS = (models, kappa, sources, simulate, events, source, limits, coverage, 
             reproduce, real, intrinsic)
 
 
+#: The examples of ``bayeslag --help``.
+EXAMPLES = (
+    ("the dispersion cards and the source cards", "bayeslag models"),
+    ("", "bayeslag sources"),
+    ("simulate a GRB 090510 with no lag, then its frequentist limits and its posterior",
+     "bayeslag simulate --source grb090510_lat --model JP --lag 0 --boost 10 --seed 1 "
+     "--out grb.fits"),
+    ("", "bayeslag limits --events grb.fits --source grb090510_lat --model JP,SpaM"),
+    ("", "bayeslag fit --events grb.fits --source grb090510_lat --model JP --out fit_jp"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``bayeslag`` with every sub-command registered."""
     from importlib.metadata import PackageNotFoundError, version
 
     parser = Parser(
         prog="bayeslag",
-        description="Bayesian tests of modified photon dispersion relations with gamma-ray lags.")
+        description="Bayesian tests of modified photon dispersion relations with gamma-ray "
+        "lags. Each COMMAND has its own options: bayeslag COMMAND --help.",
+        epilog=examples_text(EXAMPLES), formatter_class=HelpFormatter)
     try:
         ver = version("bayeslag")
     except PackageNotFoundError:  # pragma: no cover - running from a bare checkout
@@ -167,8 +183,8 @@ def _one_line_warning(command: str):
     """A ``warnings.showwarning`` that prints ``bayeslag COMMAND: warning: TEXT`` (one line)."""
 
     def show(message, category, filename, lineno, file=None, line=None):
-        print(f"bayeslag {command}: warning: {_one_line(str(message))} "
-              f"[{category.__name__}]", file=file or sys.stderr)
+        write_line(f"bayeslag {command}: warning: {_one_line(str(message))} "
+                   f"[{category.__name__}]", file or sys.stderr)
 
     return show
 

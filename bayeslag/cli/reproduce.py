@@ -15,6 +15,8 @@ from bayeslag.cli._common import (
     finite_float,
     seed,
 )
+from bayeslag.cli._help import add_command
+from bayeslag.cli._progress import add_progress_option, progress_enabled
 
 __all__ = ["register", "run"]
 
@@ -33,40 +35,58 @@ OPTIONS = {"realizations": "--realizations", "chunk_size": "--chunk-size", "seed
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``reproduce`` sub-command."""
-    p = sub.add_parser("reproduce", help="the paper's study end to end: Figs. 1-4, tables "
-                       "and a report, frequentist and Bayesian (--quick: minutes)")
-    p.add_argument("--realizations", type=int, default=None,
-                   help="realisations per source and statistics (1000; --quick: "
+    p = add_command(sub, "reproduce", help="the paper's study end to end: Figs. 1-4, tables "
+                    "and a report, frequentist and Bayesian (--quick: minutes)",
+                    description="The paper's study end to end: simulated realisations of the "
+                    "four sources (standard and boosted statistics, with and without the "
+                    "injected Planck-scale lag), frequentist limits and Bayes factors, "
+                    "Figs. 1-4, the tables and report.md with the paper's statements checked. "
+                    "Interrupted, the same command resumes where it stopped.",
+                    examples=[("the reduced run (20 realisations): minutes",
+                               "bayeslag reproduce --quick --out results/paper-quick"),
+                              ("the full study (1000 realisations)",
+                               "bayeslag reproduce --out results/paper"),
+                              ("only the limit study of the standard statistics, no injected "
+                               "lag",
+                               "bayeslag reproduce --quick --statistics standard "
+                               "--injected-statistics '' --out paper-standard")])
+    p.add_argument("--realizations", type=int, default=None, metavar="R",
+                   help="realisations per source and statistics (default: 1000; --quick: "
                    f"{QUICK['realizations']})")
-    p.add_argument("--statistics", default="standard,boosted",
+    p.add_argument("--statistics", default="standard,boosted", metavar="LIST",
                    help="comma list for the no-lag limit study ('' for none)")
-    p.add_argument("--injected-model", default="JP",
-                   help="card of the injected lag (Λ = E_P) for Figs. 3 and 4 (JP)")
+    p.add_argument("--injected-model", default="JP", metavar="NAME|CARD.toml",
+                   help="card of the injected lag (Λ = E_P) for Figs. 3 and 4")
     p.add_argument("--injected-lambda", type=finite_float, default=None, metavar="LAMBDA",
                    help="injected λ [s TeV^-I] (default: Λ = E_P, 34.62 s/TeV at H0 = 73)")
-    p.add_argument("--injected-statistics", default="boosted",
+    p.add_argument("--injected-statistics", default="boosted", metavar="LIST",
                    help="comma list of statistics simulated with the lag ('' for none)")
-    p.add_argument("--reference-model", default=None,
-                   help="card the others are compared with in Fig. 4 (JP)")
-    p.add_argument("--models", default=None, help="comma list of cards (the paper's six)")
-    p.add_argument("--sources", default=None, help="comma list of source cards (all four)")
+    p.add_argument("--reference-model", default=None, metavar="NAME",
+                   help="card the others are compared with in Fig. 4 (default: JP, or the "
+                   "first of --models without JP)")
+    p.add_argument("--models", default=None, metavar="M1,M2,...",
+                   help="comma list of cards (default: the paper's six)")
+    p.add_argument("--sources", default=None, metavar="S1,S2,...",
+                   help="comma list of source cards (default: all four)")
     p.add_argument("--combinations", default=None, metavar="NAME=A+B,...",
                    help="combined analyses, e.g. AGN=mkn501_magic2005+pks2155_hess2006,all=..."
                    " (default: the paper's AGN and GRB where present, and all)")
-    p.add_argument("--executor", choices=("local", "dask"), default="local")
-    p.add_argument("--address", default=None, help="dask scheduler tcp://host:port")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where the chunks run: this process, or a dask cluster")
+    p.add_argument("--address", default=None, metavar="TCP://HOST:PORT",
+                   help="dask scheduler tcp://host:port (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="chunks computed at once: threads of this process (local; default 2, "
                    "or 1 on a one-core machine: two keep both cores busy) or LocalCluster "
                    "workers (dask; default 2)")
-    p.add_argument("--seed", type=seed, default=20260701)
-    p.add_argument("--chunk-size", type=int, default=None,
-                   help=f"realisations per chunk (50; --quick: {QUICK['chunk_size']})")
+    p.add_argument("--seed", type=seed, default=20260701, help="seed of the study")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help=f"realisations per chunk (default: 50; --quick: {QUICK['chunk_size']})")
     p.add_argument("--quick", action="store_true",
                    help="a reduced run (few realisations) that finishes in minutes")
-    p.add_argument("--no-progress", action="store_true")
+    add_progress_option(p)
     add_cosmology_options(p)
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an output folder that holds another run's results (as a "
                    "whole, once this run is complete)")
@@ -116,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
                         n_workers=2 if args.workers is None else args.workers,
                         threads=min(2, os.cpu_count() or 1) if args.workers is None
                         else args.workers,
-                        progress=not args.no_progress, cosmo=cosmology(args),
+                        progress=progress_enabled(args), cosmo=cosmology(args),
                         command=getattr(args, "argv", None), overwrite=args.overwrite,
                         combinations=combinations)
     except StudyConfigError as exc:  # raised before anything is written: name the flags

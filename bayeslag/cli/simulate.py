@@ -18,6 +18,8 @@ from bayeslag.cli._common import (
     print_json,
     seed,
 )
+from bayeslag.cli._help import add_command
+from bayeslag.cli._progress import StepBar, add_progress_option, progress_enabled
 
 __all__ = ["MAX_BOOST", "MAX_REALIZATIONS", "intrinsic_lags", "register", "run"]
 
@@ -29,30 +31,56 @@ MAX_BOOST = 1e6
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``simulate`` sub-command."""
-    p = sub.add_parser("simulate", help="simulate event lists of a source with an injected lag")
-    p.add_argument("--source", required=True, metavar="NAME|CARD.toml")
+    p = add_command(sub, "simulate", help="simulate event lists of a source with an injected "
+                    "lag",
+                    description="Simulate event lists of a source card with an injected lag λ "
+                    "under a dispersion card (paper sec. III.A): the emission template, "
+                    "spectrum and backgrounds of the card, the delay λ κ_*(z) (I+1)/2 "
+                    "(E^I − E_ref^I), optionally a source-intrinsic lag.",
+                    examples=[("one realisation of GRB 090510 with Λ = E_P (JP, H0 = 73)",
+                               "bayeslag simulate --source grb090510_lat --model JP --lag 34.6 "
+                               "--out grb.fits"),
+                              ("the paper's boosted statistics: 100 realisations in one file",
+                               "bayeslag simulate --source mkn501_magic2005 --model JP --lag 0 "
+                               "--boost 10 --realizations 100 --seed 7 --out mkn501.fits"),
+                              ("one CSV per realisation (mkn501_0000.csv, ...)",
+                               "bayeslag simulate --source mkn501_magic2005 --model JP --lag 0 "
+                               "--realizations 10 --split --out mkn501.csv")])
+    p.add_argument("--source", required=True, metavar="NAME|CARD.toml",
+                   help="source card: a built-in name (bayeslag sources) or a card file")
     p.add_argument("--model", required=True, metavar="NAME|CARD.toml",
-                   help="dispersion card giving κ_*(z) and the order")
+                   help="dispersion card giving κ_*(z) and the order (bayeslag models)")
     p.add_argument("--lag", type=finite_float, required=True, metavar="LAMBDA",
                    help="λ [s/TeV^I]; 0 for no lag (34.6 is Λ = E_P for JP at H0 = 73)")
-    p.add_argument("--order", type=int, default=None,
-                   help="order I; selects the card's order-I variant (JP --order 2 → JP2)")
+    p.add_argument("--order", type=int, default=None, metavar="I",
+                   help="order I; selects the card's order-I variant (JP --order 2 → JP2; "
+                   "default: the card's order)")
     p.add_argument("--intrinsic-lag", action="append", metavar="TAU|SOURCE=TAU",
                    help="source-intrinsic lag τ [s/TeV^I, order I of the model] in the source "
                    "frame, added to the propagation lag: the delay (1+z) τ ((E(1+z))^I − "
                    "(E_ref(1+z))^I); TAU for every source or SOURCE=TAU for one (repeatable; "
                    "SOURCE=TAU overrides TAU for that source); default 0; write a negative "
                    "value in exponent form as --intrinsic-lag=-1e-3")
-    p.add_argument("--boost", type=finite_float, default=1.0, help="× the card's number of events")
-    p.add_argument("--realizations", type=int, default=1)
-    p.add_argument("--seed", type=seed, default=0)
-    p.add_argument("--mode", choices=("fixed", "poisson"), default="fixed")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    p.add_argument("--boost", type=finite_float, default=1.0, metavar="B",
+                   help="× the card's number of events (the paper's boosted sets: 10)")
+    p.add_argument("--realizations", type=int, default=1, metavar="R",
+                   help=f"number of realisations (at most {MAX_REALIZATIONS})")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="seed of the simulation (an integer in [0, 2**63 - 1]); the same seed "
+                   "gives the same events")
+    p.add_argument("--mode", choices=("fixed", "poisson"), default="fixed",
+                   help="fixed: exactly round(boost × events) per realisation; poisson: a "
+                   "Poisson number with that mean")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="value of a card parameter, e.g. eta3=1 (repeatable; default: the "
+                   "card's defaults)")
     p.add_argument("--split", action="store_true",
                    help="one file per realisation (PATH_0000.ext, ...) instead of one file "
                    "with a realization column")
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--out", required=True, metavar="PATH", help=".fits or .csv")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing output files (each once its new file is complete)")
+    p.add_argument("--out", required=True, metavar="PATH", help="output file, .fits or .csv")
+    add_progress_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run_command=run)
 
@@ -131,16 +159,25 @@ def run(args: argparse.Namespace) -> int:
         stem = out.name[: -len(suffix)] if suffix else out.name
         targets = [out.with_name(f"{stem}_{i:04d}{suffix}") for i in range(args.realizations)]
     check_outputs(targets, args.overwrite, "--out")
-    batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
-                     num_realizations=args.realizations, mode=args.mode,
-                     params=params(args.param) or None, intrinsic_lag=tau)
+    many = len(targets) > 1
+    steps = 1 + (len(targets) if many else 2 if args.realizations > 1 else 1)
     written = []
-    if len(targets) > 1:
-        for i, target in enumerate(targets):
-            written.append(write_events(batch.event_list(i), target, overwrite=args.overwrite))
-    else:
-        lst = batch.event_list(0) if args.realizations == 1 else batch.to_event_list()
-        written.append(write_events(lst, out, overwrite=args.overwrite))
+    with StepBar("simulate", steps, progress_enabled(args)) as bar:
+        bar.step(f"{args.realizations} realisation(s) of {source.name}")
+        batch = simulate(args.seed, source, card, args.lag, boost=args.boost,
+                         num_realizations=args.realizations, mode=args.mode,
+                         params=params(args.param) or None, intrinsic_lag=tau)
+        if many:
+            for i, target in enumerate(targets):
+                bar.step(f"writing {target.name}")
+                written.append(write_events(batch.event_list(i), target,
+                                            overwrite=args.overwrite))
+        else:
+            if args.realizations > 1:
+                bar.step("sorting the events of each realisation")
+            lst = batch.event_list(0) if args.realizations == 1 else batch.to_event_list()
+            bar.step(f"writing {out.name}")
+            written.append(write_events(lst, out, overwrite=args.overwrite))
     summary = {"source": source.name, "model": card.name, "order": card.order,
                "lambda": args.lag, "boost": args.boost, "realizations": args.realizations,
                "mode": args.mode, "seed": args.seed,

@@ -25,6 +25,7 @@ from bayeslag.cli._common import (
     seed,
     table,
 )
+from bayeslag.cli._help import add_command
 from bayeslag.cli._selection import (
     OPTION_OF_FIELD,
     add_selection_options,
@@ -34,6 +35,12 @@ from bayeslag.cli._selection import (
 )
 
 __all__ = ["register", "run"]
+
+_LAT_EXAMPLE = ("bayeslag source build --events GRB090510_LAT_photons.csv --time-unit s "
+                "--energy-unit MeV --direction-unit deg --name grb090510_lat_data "
+                "--redshift 0.903 --ra 333.553 --dec -26.5975 --on-region psf "
+                "--reference-time 263607781.971 --t-window 0.5:1.45 --template-band 1e-4:1e-3 "
+                "--fit-band 1e-3:0.05 --template kde --out grb.toml --events-out grb_events.csv")
 
 #: The option of each BuildError field.
 _BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
@@ -47,44 +54,55 @@ _BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``source`` command and its ``build`` action."""
-    p = sub.add_parser("source", help="build a source card from photon data (source build)")
+    p = add_command(sub, "source", help="build a source card from photon data (source build)",
+                    description="Source cards from photon data; the one ACTION is build "
+                    "(bayeslag source build --help).", examples=[("", _LAT_EXAMPLE)])
     actions = p.add_subparsers(dest="source_action", metavar="ACTION")
-    b = actions.add_parser("build", help="select photons, build the template, fit the "
-                           "spectrum and background, write the card and the events")
+    b = add_command(actions, "build", help="select photons, build the template, fit the "
+                    "spectrum and background, write the card and the events",
+                    description=__doc__.split("\n\n", 1)[1].replace("``", ""),
+                    examples=[("a card and its events from the Fermi-LAT photons of GRB "
+                               "090510, then its limits", _LAT_EXAMPLE),
+                              ("", "bayeslag limits --events grb_events.csv --source grb.toml "
+                               "--model JP")])
     b.add_argument("--events", action="append", required=True, metavar="PATH|'GLOB'",
                    help="event file (CSV, FT1, DL3) or quoted glob; several DL3 runs form "
                    "one source")
-    b.add_argument("--time-unit", default=None, help="unit of a CSV's time column if none")
-    b.add_argument("--energy-unit", default=None,
-                   help="unit of a CSV's energy column if none")
-    b.add_argument("--direction-unit", default=None,
+    b.add_argument("--time-unit", default=None, metavar="UNIT",
+                   help="unit of a CSV's time column if none (e.g. s)")
+    b.add_argument("--energy-unit", default=None, metavar="UNIT",
+                   help="unit of a CSV's energy column if none (e.g. MeV)")
+    b.add_argument("--direction-unit", default=None, metavar="UNIT",
                    help="unit of a CSV's RA/DEC columns if none (e.g. deg)")
     b.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
                    help="rows with NaN/inf or non-positive values: error (default) or drop")
     b.add_argument("--name", required=True, help="card name")
     b.add_argument("--title", default="", help="card title (default: the name)")
     b.add_argument("--note", default="", help="card note (default: a generated sentence)")
-    b.add_argument("--redshift", required=True, type=finite_float, metavar="Z")
+    b.add_argument("--redshift", required=True, type=finite_float, metavar="Z",
+                   help="redshift of the source")
     add_selection_options(b)
     b.add_argument("--template-band", required=True, metavar="LO:HI",
                    help="energy band of the template photons [TeV]")
     b.add_argument("--fit-band", required=True, metavar="LO:HI",
                    help="energy band of the lag fit [TeV] (the card's e_min:e_max)")
     b.add_argument("--template", choices=("kde", "blocks", "pulses"), default="kde",
-                   help="template kind (default kde)")
+                   help="template kind: a kernel density estimate, Bayesian blocks, or "
+                   "pulses")
     b.add_argument("--template-option", action="append", default=[], metavar="NAME=VALUE",
                    help="further build_template argument (number or text), repeatable")
-    b.add_argument("--seed", type=seed, default=0, help="seed of the template builder (0)")
+    b.add_argument("--seed", type=seed, default=0, help="seed of the template builder")
     b.add_argument("--keep-template-band", action="store_true",
                    help="allow overlapping bands: keep the template photons in the lag fit")
     b.add_argument("--spectrum", choices=("power_law", "power_law_cutoff"),
-                   default="power_law")
+                   default="power_law",
+                   help="spectral model fitted to the fit-band photons")
     b.add_argument("--background", choices=("auto", "reflected", "annulus", "off-pulse",
                                             "none"), default="auto",
                    help="auto: reflected for DL3 runs with a fixed --on-region, annulus for "
                    "other lists with an ON region, else none")
     b.add_argument("--annulus", default="5:10", metavar="IN:OUT",
-                   help="off-source annulus radii [deg] (5:10)")
+                   help="off-source annulus radii [deg]")
     b.add_argument("--off-pulse", default=None, metavar="LO:HI",
                    help="off-pulse interval [s] relative to the reference (--background "
                    "off-pulse)")

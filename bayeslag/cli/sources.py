@@ -5,13 +5,20 @@ from __future__ import annotations
 import argparse
 
 from bayeslag.cli._common import print_json, table
+from bayeslag.cli._help import add_command
 
 __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``sources`` sub-command."""
-    p = sub.add_parser("sources", help="table of the source cards")
+    p = add_command(sub, "sources", help="table of the source cards",
+                    description="Table of the built-in source cards: instrument, redshift, "
+                    "the observed window in time and energy, the number of events, the "
+                    "emission template, the background fraction, and whether the card "
+                    "approximates the published observation.",
+                    examples=[("", "bayeslag sources"),
+                              ("every field, one JSON object", "bayeslag sources --json")])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run_command=run)
 

@@ -3,6 +3,13 @@
 :func:`run_fit` builds the NumPyro model of a card and its sources (:mod:`bayeslag.numpyro_models`),
 samples it (:func:`bayeslag.inference.sample`), and writes ``posterior.nc``, ``summary.json``,
 ``provenance.json`` and the dashboard (:func:`bayeslag.report.write_dashboard`).
+
+``posterior.nc`` holds the ArviZ-native DataTree of the run
+(:func:`bayeslag.inference.datatree.arviz_datatree`: identifier names, one event dimension per
+source, ``units`` on every variable, ``prior`` and ``log_prior`` groups), which ``az.summary``,
+``az.loo`` and the arviz-plots functions read as they are; the dashboard draws the same tree.
+``summary.json`` keys its parameters by the model's site names (those of the prior files),
+which each variable of ``posterior.nc`` keeps in its ``site`` attribute.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from bayeslag._internal.jsonio import provenance, write_json, write_provenance
 from bayeslag._internal.outputs import output_folder
 from bayeslag.cards import DispersionCard, load
 from bayeslag.inference import sample, summarize, write_posterior
+from bayeslag.inference.datatree import PRIOR_DRAWS, arviz_datatree
 from bayeslag.likelihood import EventData
 from bayeslag.numpyro_models import build_model
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, check_kappa
@@ -140,11 +148,12 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             pointwise: str = "auto", dashboard: bool = True,
             command: Sequence[str] | None = None, overwrite: bool = False,
             scan_notes: Sequence[str] = (), intrinsic: str | None = None,
-            likelihood: str = "auto", target_accept_prob: float | None = None
-            ) -> dict[str, Any]:
+            likelihood: str = "auto", target_accept_prob: float | None = None,
+            prior_draws: int | None = PRIOR_DRAWS) -> dict[str, Any]:
     """Fit one card to one or several sources with NUTS and write the results.
 
-    Writes into ``out_dir``: ``posterior.nc`` (the DataTree, :func:`sample`),
+    Writes into ``out_dir``: ``posterior.nc`` (the ArviZ-native DataTree of :func:`sample`'s
+    draws, :func:`~bayeslag.inference.datatree.arviz_datatree`),
     ``summary.json`` (:func:`summarize`: at least ``model``, ``sources``, ``lambda_mean``,
     ``lambda_ci68``, ``lambda_ci95``, ``lambda_upper95_subluminal``,
     ``lambda_lower95_superluminal``, ``Lambda_limit_subluminal_GeV``,
@@ -181,6 +190,9 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
     target_accept_prob : float, optional
         NUTS target acceptance (default: the sampler's; :data:`HIERARCHICAL_TARGET_ACCEPT`
         for the hierarchical model).
+    prior_draws : int or None
+        Draws of the ``prior`` group of ``posterior.nc`` (key: stream 1 of ``seed``); None:
+        no prior group (and no prior–posterior plot).
 
     Returns
     -------
@@ -230,10 +242,12 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             extra["profile_warnings"] = list(scan_notes)
         summary = summarize(tree, extra=extra)
         summary["intrinsic"] = intrinsic_summary(lag_model, tree, interp_info)
-        write_posterior(tree, out / "posterior.nc")
+        native = arviz_datatree(tree, lag_model, data, rng_key=seed,
+                                num_prior_draws=prior_draws)
+        write_posterior(native, out / "posterior.nc")
         write_provenance(out / "provenance.json", record=record)
         if dashboard:
-            files = write_dashboard(tree, summary, out)
+            files = write_dashboard(native, summary, out)
             summary["dashboard"] = {k: Path(v).name for k, v in files.items()}
         write_json(out / "summary.json", summary)
     return summary

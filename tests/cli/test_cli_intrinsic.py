@@ -29,7 +29,7 @@ def _fit_args(tmp_path, path, *extra):
 def test_fit_per_source_intrinsic_summary(tmp_path, capsys):
     """``--intrinsic per-source`` on one source: the summary's ``intrinsic`` entry holds the
     mode, the coordinates, per source tau_mean inside tau_ci95, the interpolant's accuracy
-    (≤ 1e-3 in −2 ln L, its tolerance), and the posterior file has ``tau.SOURCE``; τ_S and λ
+    (≤ 1e-3 in −2 ln L, its tolerance), and the posterior file has ``tau_SOURCE``; τ_S and λ
     are degenerate for one source (the issue's point), so their draws are anti-correlated:
     μ = λκ + 2(1+z)²τ/2 is what the data fix (corr < −0.9 with 200 draws: the correlation of
     a ridge whose width is ≪ its length; seed 0, the same every run)."""
@@ -47,7 +47,7 @@ def test_fit_per_source_intrinsic_summary(tmp_path, capsys):
     assert entry["interpolant"][GRB]["max_error"] <= 1e-3
     with xr.open_datatree(tmp_path / "fit" / "posterior.nc", engine="h5netcdf") as dt:
         lam = np.asarray(dt.posterior["lam"]).ravel()
-        draws = np.asarray(dt.posterior[f"tau.{GRB}"]).ravel()
+        draws = np.asarray(dt.posterior[f"tau_{GRB}"]).ravel()
     assert np.corrcoef(lam, draws)[0, 1] < -0.9
     config = json.loads((tmp_path / "fit" / "provenance.json").read_text())["config"]
     assert config["intrinsic"] == "per-source" and config["likelihood"] == "auto"
@@ -60,7 +60,8 @@ def test_fit_without_intrinsic_has_mode_none(tmp_path, capsys):
     path = write_events(batch.event_list(0), tmp_path / "grb.csv")
     assert main(_fit_args(tmp_path, path)) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["intrinsic"] == {"mode": "none"}
+    entry = summary["intrinsic"]
+    assert entry["mode"] == "none" and "sources" not in entry and "classes" not in entry
 
 
 @pytest.mark.parametrize("argv, message", [
