@@ -140,6 +140,7 @@ def test_limits_text_rounded_to_the_interval_and_json_unrounded(grb_file, capsys
     assert "σ ≈" in out
 
 
+@pytest.mark.slow  # ~8 s (a coverage run); run by .ci/run
 def test_coverage_text_mean_to_its_standard_error(capsys):
     argv = ["coverage", "--source", GRB, "--realizations", "6", "--seed", "3"]
     capsys.readouterr()

@@ -91,6 +91,7 @@ def _all_names(tree):
         yield from (str(d) for d in ds.dims)
 
 
+@pytest.mark.slow  # the module fit fixture ~15 s; run by .ci/run (default run inside 5 min)
 def test_posterior_nc_names_dims_units(fit):
     out, _, events, model = fit
     with xr.open_datatree(out / "posterior.nc", engine="h5netcdf") as dt:
@@ -143,6 +144,7 @@ def test_posterior_nc_names_dims_units(fit):
         assert not np.allclose(other, prior_lam)
 
 
+@pytest.mark.slow  # the module fit fixture ~15 s; run by .ci/run (default run inside 5 min)
 def test_arviz_functions_run_on_posterior_nc(fit):
     """What a user does with the file: az.summary, az.loo, az.psense_summary, a prior–posterior
     plot; any warning beyond LIBRARY_WARNINGS (a name not found, several log-likelihood
@@ -173,6 +175,7 @@ def test_arviz_functions_run_on_posterior_nc(fit):
     plt.close("all")
 
 
+@pytest.mark.slow  # the module fit fixture ~15 s; run by .ci/run (default run inside 5 min)
 def test_dashboard_of_the_fit(fit):
     out, summary, _, _ = fit
     for name in ("trace", "rank", "posterior", "prior_posterior", "energy", "ess"):
@@ -226,6 +229,7 @@ def nuisance_model():
     return model, data
 
 
+@pytest.mark.slow  # ~12 s (two-source model, prior draws); run by .ci/run
 def test_native_tree_of_a_nuisance_and_intrinsic_model(nuisance_model, tmp_path):
     model, data = nuisance_model
     tree = _fake_run(model, data)
