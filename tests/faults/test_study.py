@@ -58,7 +58,9 @@ def _run_in_process(args: list[str], out: Path) -> None:
 
 
 def _tables(out: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted((out / "tables").iterdir())}
+    """The result tables, byte for byte (timings.json, the run's wall times, is no result)."""
+    return {p.name: p.read_bytes() for p in sorted((out / "tables").iterdir())
+            if p.name != "timings.json"}
 
 
 @pytest.fixture(scope="module")
