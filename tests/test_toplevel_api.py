@@ -143,6 +143,7 @@ def grb_data():
     return [(batch.event_list(0), GRB)]
 
 
+@pytest.mark.slow  # ~5 s (three limit searches compiled); run by .ci/run
 def test_limits_equals_lag_limits_and_takes_a_list_of_cards(grb_data):
     """``bl.limits`` is what ``bayeslag limits`` computes: lag_limits for one card,
     lag_limits_many for a list."""

@@ -205,6 +205,7 @@ def test_sampler_and_study_bars_follow_the_option(grb_file, tmp_path, monkeypatc
         monkeypatch.setattr(sys, "stderr", FakeTTY())
     assert main([*argv, "--out", str(tmp_path / "out"), *extra]) == 130
     assert seen == {"progress": expected}
+@pytest.mark.slow  # ~5 s (a subprocess in a pseudo-terminal); run by .ci/run
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_bar_shown_in_a_real_terminal(tmp_path):
     """A subprocess in a pseudo-terminal: what a user sees (bars by default).
