@@ -180,7 +180,8 @@ DATASETS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(DATASETS))
+@pytest.mark.parametrize("case", [  # "full": ~10 s, run by .ci/run (default run inside 5 min)
+    pytest.param(c, marks=pytest.mark.slow) if c == "full" else c for c in sorted(DATASETS)])
 def test_lag_limits_match_brute_force(case):
     """lag_limits on one source (JP) against brute_force on the general-path L over the same
     λ range (±4 windows at E_max); unbounded sides must be None and say so in the notes."""
@@ -528,6 +529,7 @@ def test_lag_limits_does_not_retrace_for_same_shaped_data():
     assert frequentist._source_profile_jit._cache_size() == size
 
 
+@pytest.mark.slow  # ~10 s; run by .ci/run (the default run stays inside 5 minutes)
 def test_study_limits_agree_with_exact_search():
     """study_limits (exact grids + Hermite interpolants) against the exact lag_limits on the
     same data: per source and combined, for a card with κ > 0 and one with κ < 0 (DSR2).

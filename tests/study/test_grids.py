@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from bayeslag._internal.rootfind import hermite_interpolant
 from bayeslag.likelihood import EventData, profile_function
@@ -64,6 +65,7 @@ def test_refine_grid_keeps_the_interpolant():
     assert same[0] is grid and same[1] is v
 
 
+@pytest.mark.slow  # ~7 s; run by .ci/run (the default run stays inside 5 minutes)
 def test_two_stage_grid_matches_the_exact_likelihood():
     """GRB 090510 boosted ×10 with the JP Planck lag (seed of the study's first chunk): the
     stage-1 grid (65 sinh + 65 fine nodes) is the exact L_S at its nodes, and its Hermite
