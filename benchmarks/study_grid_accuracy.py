@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -108,8 +109,6 @@ def main(argv: list[str] | None = None) -> int:
                   f"{row['stage1_seconds_warm']:.2f} s "
                   f"({row['realizations']} realisations)", flush=True)
     if args.json:
-        import sys
-
         doc = {"command": "benchmarks/study_grid_accuracy.py "
                + " ".join(sys.argv[1:] if argv is None else argv),
                "grid_points": args.grid_points, "rows": rows,

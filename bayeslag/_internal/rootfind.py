@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 class ProfileResult(NamedTuple):
@@ -159,6 +160,44 @@ def hermite_interpolant(grid: jax.Array, values: jax.Array, derivatives: jax.Arr
         return jnp.where(inside, val, jnp.nan)
 
     return interp
+
+
+def hermite_refine(grid: np.ndarray, values: np.ndarray, derivatives: np.ndarray, num: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same cubic Hermite interpolant on ``num`` ≥ n nodes (NumPy, float64).
+
+    Nodes are added inside the widest cells (each original cell cut into equal parts), with
+    the interpolant's own value and derivative there (the basis of :func:`hermite_interpolant`):
+    a cubic restricted to a sub-cell is the Hermite cubic of its ends, so the interpolant is
+    unchanged (to rounding). ``values`` and ``derivatives`` are (R, n), one row per function.
+    """
+    n = grid.shape[0]
+    if num <= n:
+        return grid, values, derivatives
+    width = np.diff(grid)
+    parts = np.ones(n - 1, dtype=np.int64)
+    for _ in range(num - n):
+        parts[np.argmax(width / parts)] += 1
+    cell = np.repeat(np.arange(n - 1), parts)
+    k = np.concatenate([np.arange(p) for p in parts])
+    s = k / parts[cell]  # position in the original cell, 0 at its start
+    x = np.append(grid[cell] + s * width[cell], grid[-1])
+    h = width[cell]
+    v0, v1 = values[:, cell], values[:, cell + 1]
+    d0, d1 = derivatives[:, cell] * h, derivatives[:, cell + 1] * h
+    h00, h10 = (1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2
+    h01, h11 = s * s * (3 - 2 * s), s * s * (s - 1)
+    val = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
+    # d/dx = (1/h) d/ds
+    dv = ((6 * s * s - 6 * s) * v0 + (3 * s * s - 4 * s + 1) * d0 + (6 * s - 6 * s * s) * v1
+          + (3 * s * s - 2 * s) * d1) / h
+    # at the original nodes (s = 0) keep the stored numbers exactly
+    at_node = k == 0
+    val = np.where(at_node, v0, val)
+    dv = np.where(at_node, derivatives[:, cell], dv)
+    val = np.concatenate([val, values[:, -1:]], axis=1)
+    dv = np.concatenate([dv, derivatives[:, -1:]], axis=1)
+    return x, val, dv
 
 
 def values_and_derivatives(f: Callable[[jax.Array], jax.Array], grid: jax.Array

@@ -17,11 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayeslag._internal.config import require_x64
-from bayeslag._internal.rootfind import hermite_interpolant, profile_search
+from bayeslag._internal.rootfind import hermite_interpolant, hermite_refine, profile_search
 from bayeslag.frequentist import DELTA_95, lambda_result
 from bayeslag.study.config import TAIL_LOG
 
-__all__ = ["analysis_chunk"]
+__all__ = ["analysis_chunk", "refine_grid"]
+
+#: Stage 2 refines every grid of a source to one node count (module doc of bayeslag.study).
+refine_grid = hermite_refine
 
 
 def _posterior(f: Callable, half_width: jax.Array, x_min: jax.Array, x_low: jax.Array,
@@ -77,44 +80,6 @@ def _group_fn_impl(vals: tuple, ders: tuple, grids: tuple, kappas: jax.Array,
     return out
 
 
-def refine_grid(grid: np.ndarray, values: np.ndarray, derivatives: np.ndarray, num: int
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The same cubic Hermite interpolant on ``num`` ≥ n nodes (NumPy, float64).
-
-    Nodes are added inside the widest cells (each original cell cut into equal parts), with
-    the interpolant's own value and derivative there: a cubic restricted to a sub-cell is the
-    Hermite cubic of its ends, so the interpolant is unchanged (to rounding) while every
-    statistics' grids of a source get one node count and stage 2 compiles once for all.
-    """
-    n = grid.shape[0]
-    if num <= n:
-        return grid, values, derivatives
-    width = np.diff(grid)
-    parts = np.ones(n - 1, dtype=np.int64)
-    for _ in range(num - n):
-        parts[np.argmax(width / parts)] += 1
-    cell = np.repeat(np.arange(n - 1), parts)
-    k = np.concatenate([np.arange(p) for p in parts])
-    s = k / parts[cell]  # position in the original cell, 0 at its start
-    x = np.append(grid[cell] + s * width[cell], grid[-1])
-    h = width[cell]
-    v0, v1 = values[:, cell], values[:, cell + 1]
-    d0, d1 = derivatives[:, cell] * h, derivatives[:, cell + 1] * h
-    h00, h10 = (1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2
-    h01, h11 = s * s * (3 - 2 * s), s * s * (s - 1)
-    val = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
-    # d/dx = (1/h) d/ds
-    dv = ((6 * s * s - 6 * s) * v0 + (3 * s * s - 4 * s + 1) * d0 + (6 * s - 6 * s * s) * v1
-          + (3 * s * s - 2 * s) * d1) / h
-    # at the original nodes (s = 0) keep the stored numbers exactly
-    at_node = k == 0
-    val = np.where(at_node, v0, val)
-    dv = np.where(at_node, derivatives[:, cell], dv)
-    val = np.concatenate([val, values[:, -1:]], axis=1)
-    dv = np.concatenate([dv, derivatives[:, -1:]], axis=1)
-    return x, val, dv
-
-
 @cache
 def _group_fn(num_sources: int, num: int) -> Callable:
     def per_card(vals, ders, grids, kappas, lam_grid, half_width):
@@ -147,7 +112,7 @@ def analysis_chunk(spec: Mapping[str, Any], grids: Mapping[str, Mapping[str, np.
     out: dict[str, np.ndarray] = {}
     num = int(spec["quadrature_points"])
     points = spec.get("grid_points", {})
-    refined = {s: refine_grid(g["grid"], g["values"], g["derivatives"],
+    refined = {s: hermite_refine(g["grid"], g["values"], g["derivatives"],
                               int(points.get(s, 0))) for s, g in grids.items()}
     for name, g in spec["groups"].items():
         members = g["sources"]

@@ -77,8 +77,10 @@ class LocalExecutor:
         # the first call of every kind first: their compilations run side by side
         order = list(range(len(args)))
         if kinds is not None:
-            seen: set[Any] = set()
-            heads = [i for i in order if not (kinds[i] in seen or seen.add(kinds[i]))]
+            first: dict[Any, int] = {}
+            for i in order:
+                first.setdefault(kinds[i], i)
+            heads = sorted(first.values())
             head_set = set(heads)
             order = heads + [i for i in order if i not in head_set]
         try:

@@ -19,6 +19,7 @@ import numpy as np
 
 from bayeslag._internal.config import require_x64
 from bayeslag._internal.jaxtools import chunked, sinh_grid
+from bayeslag._internal.rootfind import hermite_refine
 from bayeslag.frequentist import mu_range, source_grid_profile
 from bayeslag.likelihood import EventData
 from bayeslag.physics import Cosmology
@@ -67,14 +68,12 @@ def fine_nodes(coarse: np.ndarray, values: np.ndarray, derivatives: np.ndarray, 
     window : bracket height in −2 ln L (the study: :data:`~bayeslag.study.config.FINE_WINDOW`)
     sub : evaluation points of the coarse interpolant per coarse cell
     """
-    from bayeslag.study.analysis import refine_grid
-
     n = coarse.shape[0]
     ok = np.all(np.isfinite(values) & np.isfinite(derivatives), axis=1)
     if not ok.any():
         a, b = coarse[0], coarse[-1]
     else:
-        x, v, _ = refine_grid(coarse, values[ok], derivatives[ok], (n - 1) * sub + 1)
+        x, v, _ = hermite_refine(coarse, values[ok], derivatives[ok], (n - 1) * sub + 1)
         inside = v <= v.min(axis=1, keepdims=True) + window
         idx = np.arange(x.size)
         lo = max(int(np.where(inside, idx, x.size).min()) - 1, 0)
@@ -135,8 +134,9 @@ def grid_chunk(spec: Mapping[str, Any]) -> dict[str, np.ndarray]:
         fine = fine_nodes(coarse, values, derivs, num_f, float(spec["fine_window"]))
         g = jnp.asarray(fine)
         v_f, d_f = chunked(lambda d: fn(d, g), (data,), keep, batch)
-        order = np.argsort(np.concatenate([coarse, fine]), kind="stable")
-        grid = np.concatenate([coarse, fine])[order]
+        both = np.concatenate([coarse, fine])
+        order = np.argsort(both, kind="stable")
+        grid = both[order]
         values = np.concatenate([values, v_f], axis=1)[:, order]
         derivs = np.concatenate([derivs, d_f], axis=1)[:, order]
     t2 = time.perf_counter()

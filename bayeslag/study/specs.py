@@ -160,8 +160,11 @@ def _analysis_setup(config: StudyConfig) -> dict[str, Any]:
             "half_width": np.asarray([p[2] for p in per_model], dtype=np.float64),  # (M,)
         }
     # every statistics' grids of a source are refined to one node count (one compiled stage 2)
-    points = {s: max(sum(config.grid_spec(s, st)[::2]) for st, _ in config.datasets)
-              for s in config.sources}
+    def total(source: str, statistics: str) -> int:
+        coarse, _, fine = config.grid_spec(source, statistics)
+        return coarse + fine
+
+    points = {s: max(total(s, st) for st, _ in config.datasets) for s in config.sources}
     return {"models": list(config.models), "groups": groups, "kappa": kappa,
             "quadrature_points": int(config.quadrature_points), "order": order,
             "grid_points": points}

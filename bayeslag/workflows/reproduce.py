@@ -41,7 +41,7 @@ from bayeslag._internal.outputs import output_folder
 from bayeslag.cards import PAPER_MODELS
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology
 from bayeslag.report.figures import plot_kappa
-from bayeslag.report.html import markdown_to_html
+from bayeslag.report.html import write_report
 from bayeslag.report.paper import paper_report_markdown, plot_fig2, plot_fig3, plot_fig4
 from bayeslag.report.paper_checks import paper_checks
 from bayeslag.study import PAPER_SOURCES, StudyConfig, aggregate, run_study, write_tables
@@ -141,7 +141,6 @@ def _run(config: StudyConfig, out: Path, record: dict[str, Any], models: Sequenc
     atomic_write_text(out / "tables" / "timings.json", json.dumps(timings, indent=1) + "\n")
     write_provenance(out / "provenance.json", record=to_plain(record))
     md = paper_report_markdown(tables, checks, figures, record, timings)
-    atomic_write_text(out / "report.md", md)
-    atomic_write_text(out / "report.html", markdown_to_html(md, "bayeslag reproduce"))
+    write_report(out, md, "bayeslag reproduce")
     files += [str(out / "report.md"), str(out / "report.html"), str(out / "provenance.json")]
     return checks, files, timings, tables
