@@ -74,8 +74,10 @@ benchmarks/results/study_grid_accuracy.json): inside L < L_min + 4 (what the 3.8
 see) ≤ 1.0e-3 for Mkn 501, ≤ 3.4e-4 for PKS 2155-304, ≤ 1.9e-5 for the GRBs; weighted by the
 posterior density ≤ 7.4e-4, 3.0e-4, 1.8e-5. The boosted Mkn 501 realisations (of 1000, with the
 lag) whose results moved most against format 1, searched exactly
-(:func:`bayeslag.frequentist.lag_limits`, 2049 points): limits within 0.3 s/TeV (of 700–2500),
-λ_min within 2.7 s/TeV (a flat minimum: the 95 % half-widths are 80–1200 s/TeV).
+(:func:`bayeslag.frequentist.lag_limits`, 2049 points; the 4 that moved most per quantity,
+λ = 0 and with the lag): limits within 0.42 s/TeV (of 230–2500; format 1's grid: up to 1.05 on
+the same realisations), λ_min within 2.7 s/TeV (format 1: 0.53; a flat minimum: the 95 %
+half-widths are 80–1200 s/TeV).
 GRB 190114C's template starts abruptly, so its L(μ) jumps where a photon crosses the start;
 the interpolant misses such a jump by up to 13 in −2 ln L at L ≈ L_min + 47 (posterior
 density e^-23), with the old 513-point grid as with the new one.
