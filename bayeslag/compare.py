@@ -420,20 +420,27 @@ def compare_models(events_sources: Sequence[tuple[EventData, SourceCard]],
             dens = np.gradient(np.cumsum(grid.weight), grid.lam)
             result.posteriors[name] = (grid.lam, dens)
             if lam_prior.kind != "loguniform_scale":
-                try:
-                    row = {}
-                    if posterior is not None:  # the cheap cross-check: a KDE of the draws
+                # each estimate in its own try: a KDE that cannot be made (too few distinct
+                # draws, say) does not take the exact quadrature estimate with it
+                row = {}
+                if posterior is not None:  # the cheap cross-check: a KDE of the draws
+                    try:
                         kde = savage_dickey(model, data, posterior, method="kde")
+                    except ValueError as exc:
+                        notes.append(f"{name}: Savage–Dickey by KDE not applicable ({exc})")
+                    else:
                         row["log_bayes_factor_nolag_vs_model_kde"] = kde.log_bayes_factor
                         row["error_kde"] = kde.error
+                try:
                     exact = savage_dickey(model, data, method="quadrature")
+                except ValueError as exc:
+                    notes.append(f"{name}: Savage–Dickey by quadrature not applicable ({exc})")
+                else:
                     row["log_bayes_factor_nolag_vs_model_quadrature"] = exact.log_bayes_factor
                     row["log_posterior_density_at_0"] = exact.details[
                         "log_posterior_density_at_0"]
                     row["log_prior_density_at_0"] = exact.details["log_prior_density_at_0"]
-                except ValueError as exc:
-                    notes.append(f"{name}: Savage–Dickey not applicable ({exc})")
-                else:
+                if row:
                     result.savage_dickey[name] = row
         elif posterior is not None and "lam" in posterior.posterior:
             draws = np.asarray(posterior.posterior["lam"]).ravel()

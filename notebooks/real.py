@@ -12,7 +12,7 @@
 # ---
 
 # %% [markdown]
-# # Real data: the Fermi-LAT photons of GRB 090510
+# # Real data: GRB 090510 (Fermi-LAT) and PKS 2155-304 (H.E.S.S. DL3)
 #
 # GRB 090510 ($z = 0.903$) is the short burst whose GeV photons gave the first Planck-scale
 # limits on a linear energy dependence of the speed of light. Under a modified dispersion
@@ -37,15 +37,23 @@
 #    $p(\lambda \mid D) \propto L(D \mid \lambda)\,p(\lambda)$, its quantiles, and the
 #    evidences and Bayes factors of the cards.
 #
+# 5. then takes the 2006 flare of the blazar PKS 2155-304 ($z = 0.116$) from the public
+#    H.E.S.S. DL3 runs: one card per run from the data with the instrument response in the
+#    likelihood, the limits of the runs combined, and their combination with GRB 090510.
+#
 # The photons are read from `$BAYESLAG_DATA_DIR/fermi-lat-grbs/GRB090510_LAT_photons.csv`
-# (default: `shared/data` beside the repository); without them the notebook says so and
-# computes nothing.
+# and `$BAYESLAG_DATA_DIR/hess-dl3-dr1-pks2155/data/*.fits.gz` (default: `shared/data` beside
+# the repository); without them the notebook says so and computes nothing.
 #
 # **Fast mode.** With `BAYESLAG_FAST=1` in the environment (the test suite and CI set it) only
 # two cards are analysed, JP (Jacob–Piran) and DSR2, instead of the paper's six. No sampler
 # runs here — the posterior is the exact one-dimensional grid posterior, as in `bayeslag
 # real` — so there are no sampler diagnostics to fail, and the numbers of JP and DSR2 are
-# those of the full run.
+# those of the full run for GRB 090510. For PKS 2155-304 fast mode uses three of the 13
+# H.E.S.S. runs that `bayeslag real` analyses (33789–33791, run 33790 among them: the one that
+# drives the lag of the combined runs), because building a run's card with its IRFs and
+# profiling its likelihood takes tens of seconds per run; the H.E.S.S. limits of fast mode are
+# therefore wider than those of the full command (`results/real/hess-dr1-pks2155/`).
 
 # %%
 import io
@@ -66,16 +74,20 @@ from IPython.display import Image, Markdown, display
 
 import bayeslag
 from bayeslag.cards import PAPER_MODELS
-from bayeslag.workflows.real import GRB090510, real_data
+from bayeslag.frequentist import lag_limits_many
+from bayeslag.workflows.real import GRB090510, HESS_PKS2155, build_lat, hess_datasets, real_data
 
 FAST = os.environ.get("BAYESLAG_FAST") == "1"
 MODELS = ["JP", "DSR2"] if FAST else list(PAPER_MODELS)
+HESS_RUNS = [33789, 33790, 33791] if FAST else None  # None: every run of the folder
 # the data folder: $BAYESLAG_DATA_DIR, else shared/data beside the repository (the folder
 # that holds bayeslag/, for an editable install)
 DATA_DIR = Path(os.environ.get("BAYESLAG_DATA_DIR")
                 or Path(bayeslag.__file__).resolve().parents[2] / "shared" / "data")
 PHOTONS = DATA_DIR / GRB090510.file
 HAVE_DATA = PHOTONS.is_file()
+DL3_RUNS = sorted((DATA_DIR / HESS_PKS2155.folder).glob("*.fits.gz"))
+HAVE_HESS = HAVE_DATA and bool(DL3_RUNS)
 print(f"bayeslag {bayeslag.__version__}; fast mode: {FAST}; cards {MODELS}")
 if HAVE_DATA:
     print(f"photons: {PHOTONS}")
@@ -217,6 +229,61 @@ if HAVE_DATA:
         print("note:", note)
 
 # %% [markdown]
+# ## H.E.S.S.: PKS 2155-304 from its DL3 runs
+#
+# The 15 public H.E.S.S. runs of the night of 2006 July 29/30 caught PKS 2155-304 in its July
+# 2006 high state. A TeV photon list differs from the LAT's in two ways that the likelihood
+# must know: the effective area changes with the zenith angle during each 28-minute run, and
+# the energies are reconstructed with a dispersion $D(E' \mid E)$. `hess_datasets` is what
+# `bayeslag real --parts hess-dr1-pks2155` builds: per run, the ON photons within 0.11° of the
+# source, a template $C(t)$ from the 0.3–0.8 TeV photons corrected by the run's exposure, the
+# fit photons at 0.8–10 TeV, a reflected-region background, and the IRF likelihood
+#
+# $$F_s(E', t; \lambda) = \int \mathrm dE\;\Gamma_s(E)\,A_\mathrm{eff}(E, t)\,
+# D(E' \mid E)\,C\bigl(t - \Delta t(E)\bigr),$$
+#
+# normalised over each run's window. The runs are combined by adding their $-2\ln L$ in the
+# one $\lambda$; below, their limits alone and together with GRB 090510, whose
+# $\kappa_*(0.903)$ is larger than the blazar's $\kappa_*(0.116)$ under every card. (The
+# posteriors, the per-run table and the selection study of the full command are left out here
+# for time: `bayeslag real` writes them.)
+
+# %%
+if HAVE_HESS:
+    hess_sets, hess_runs, hess_info = hess_datasets(HESS_PKS2155, DATA_DIR, None,
+                                                    log=lambda line: None, runs=HESS_RUNS)
+    print(f"{len(hess_sets)} of {len(DL3_RUNS)} runs analysed (OBS_ID "
+          f"{', '.join(str(r) for r in hess_info['runs'])}), {hess_info['num_fit_events']} "
+          f"fit-band ON photons; spectrum E^-{hess_info['spectral_index']:.2f}; background "
+          f"fraction {hess_info['background_fraction']:.3f}")
+    _, grb_card, grb_data = build_lat(GRB090510, DATA_DIR)
+    def with_verdict(res):
+        # the 95 % interval leaves lambda = 0 out when both of its ends have one sign
+        d = res.to_dict()
+        lo, hi = d["lambda_lim_low"], d["lambda_lim_high"]
+        d["excludes_zero"] = bool((lo is not None and lo > 0) or (hi is not None and hi < 0))
+        return d
+
+    # one profile in mu = lambda kappa_* per source, converted to every card
+    hess_limits = {m: with_verdict(r) for m, r in
+                   zip(MODELS, lag_limits_many(hess_sets, MODELS), strict=True)}
+    both_limits = {m: with_verdict(r) for m, r in zip(
+        MODELS, lag_limits_many([*hess_sets, (grb_data, grb_card)], MODELS), strict=True)}
+    lines = ["| card | data | $\\lambda_\\mathrm{min}$ [s/TeV] | 95 % limits [s/TeV] | "
+             "$\\Lambda$ sub. [$E_\\mathrm{P}$] | excludes $\\lambda = 0$ |",
+             "|---|---|---|---|---|---|"]
+    for m in MODELS:
+        for what, r in (("H.E.S.S. runs", hess_limits[m]),
+                        ("H.E.S.S. + GRB 090510", both_limits[m])):
+            lines.append(f"| {m} | {what} | {fmt(r['lambda_min'])} | "
+                         f"[{fmt(r['lambda_lim_low'])}, {fmt(r['lambda_lim_high'])}] | "
+                         f"{fmt(r['Lambda_limit_subluminal_EP'])} | {r['excludes_zero']} |")
+    display(Markdown("\n".join(lines)))
+elif HAVE_DATA:
+    display(Markdown(f"**No H.E.S.S. runs under `{DATA_DIR / HESS_PKS2155.folder}`**: this "
+                     "part is skipped."))
+
+# %% [markdown]
 # ## Conclusion
 #
 # The cell below states what this run found, from the numbers computed above. For
@@ -275,6 +342,33 @@ if HAVE_DATA:
                     f"$E_\\mathrm{{P}}$, is {against}; it rests on "
                     f"{build['num_fit_events']} photons of one selection (how it moves with the "
                     "selection is the `selection` part of `bayeslag real`).")
+    if HAVE_HESS:
+        h, hb = hess_limits["JP"], both_limits["JP"]
+        text.append(
+            f"* PKS 2155-304, {len(hess_sets)} H.E.S.S. runs with the IRF likelihood"
+            + (" (fast mode: three of the 13 of the full command)" if FAST else "") + ", JP: "
+            f"$\\lambda_\\mathrm{{min}} = {fmt(h['lambda_min'])}$ s/TeV, 95 % limits "
+            f"$[{fmt(h['lambda_lim_low'])}, {fmt(h['lambda_lim_high'])}]$ s/TeV"
+            + ("; no lag is detected." if not h["excludes_zero"] else
+               "; the interval leaves $\\lambda = 0$ out. "
+               + ("That is not taken for a propagation effect: GRB 090510 alone excludes "
+                  f"$\\lambda = {fmt(h['lambda_min'])}$ s/TeV (its interval above), and the "
+                  "most likely cause is the flare's own spectral evolution, which a model "
+                  "with one constant spectrum can only read as a lag (README, *Results on "
+                  "real photons*)."
+                  if not (jp["lambda_lim_low"] or -np.inf) <= h["lambda_min"]
+                  <= (jp["lambda_lim_high"] or np.inf) else
+                  "GRB 090510's interval contains that value too.")))
+        text.append(
+            f"* H.E.S.S. runs and GRB 090510 together, JP: 95 % limits "
+            f"$[{fmt(hb['lambda_lim_low'], '.2f')}, {fmt(hb['lambda_lim_high'], '.2f')}]$ "
+            f"s/TeV, $\\Lambda > {fmt(hb['Lambda_limit_subluminal_EP'])}\\,E_\\mathrm{{P}}$ "
+            f"(subluminal) against {fmt(jp['Lambda_limit_subluminal_EP'])} $E_\\mathrm{{P}}$ from "
+            "the burst alone: "
+            + ("the combination " + ("still contains" if not hb["excludes_zero"] else
+                                     "excludes") + " $\\lambda = 0$, and the burst, "
+               "at the larger $\\kappa_*$, sets the limit.")
+        )
     display(Markdown("\n".join(text)))
 else:
     display(Markdown(f"No data under `{DATA_DIR}`: nothing was computed."))

@@ -17,6 +17,9 @@ import re
 import textwrap
 from collections.abc import Mapping, Sequence
 
+from bayeslag._internal.numbers import decimals, format_significant, significant_digits
+from bayeslag._internal.numbers import finite as _finite
+
 __all__ = ["SIGMA_PER_HALF_WIDTH_95", "decimals", "fit_table", "format_group",
            "format_scale", "format_significant", "format_value", "short_reference",
            "significant_digits"]
@@ -28,26 +31,6 @@ SIGMA_PER_HALF_WIDTH_95 = 1.959963984540054
 _MAX_FIXED_DECIMALS = 6
 #: Largest magnitude printed in fixed notation.
 _MAX_FIXED = 1e7
-
-
-def _finite(x: float | None) -> bool:
-    return x is not None and isinstance(x, int | float) and math.isfinite(x)
-
-
-def decimals(uncertainty: float | None, sig: int = 2) -> int | None:
-    """Decimal places that show ``uncertainty`` with ``sig`` significant digits.
-
-    Negative for an uncertainty of tens or more (−1: round to tens); None when the uncertainty
-    is missing, zero or not finite (the caller then falls back to a fixed number of
-    significant digits).
-    """
-    if not _finite(uncertainty) or uncertainty <= 0:
-        return None
-    places = sig - 1 - math.floor(math.log10(uncertainty))
-    # 0.0996 with two digits rounds to 0.100: one place fewer
-    if round(uncertainty, places) >= 10.0 ** (sig - places):
-        places -= 1
-    return places
 
 
 def _no_negative_zero(text: str) -> str:
@@ -101,11 +84,6 @@ def format_value(value: float | None, uncertainty: float | None, **kwargs) -> st
     return format_group([value], uncertainty, **kwargs)[0]
 
 
-def significant_digits(text: str) -> int:
-    """Significant digits of a number as printed (``"0.0250"`` → 3, ``"-1.2e+03"`` → 2)."""
-    mantissa = text.strip().lstrip("+-").split("e")[0].split("E")[0]
-    digits = mantissa.replace(".", "").lstrip("0")
-    return max(1, len(digits))
 
 
 def format_scale(gev: float | None, planck_gev: float, digits: int = 3,
@@ -117,22 +95,6 @@ def format_scale(gev: float | None, planck_gev: float, digits: int = 3,
     return f"{format_significant(gev, n)} GeV ({format_significant(gev / planck_gev, n)} E_P)"
 
 
-def format_significant(x: float, digits: int) -> str:
-    """``x`` with ``digits`` significant digits: ``28``, ``0.025``, ``3.4e+20``, ``2.8e+02``.
-
-    Fixed notation when it shows exactly those digits (1e-4 ≤ |x| < 10^digits), else
-    scientific; trailing zeros are kept (``1.0``: two digits).
-    """
-    if not _finite(x):
-        return f"{x}"
-    n = max(1, int(digits))
-    if x == 0:
-        return f"{0:.{n - 1}f}"
-    rounded = float(f"{x:.{n - 1}e}")  # 9.96 with two digits is 10: its exponent is 1
-    e = math.floor(math.log10(abs(rounded)))
-    if -4 <= e < n:
-        return f"{rounded:.{n - 1 - e}f}"
-    return f"{x:.{n - 1}e}"
 
 
 # ----------------------------------------------------------------------------------------------

@@ -79,7 +79,10 @@ def add_command(sub: Any, name: str, *, help: str, examples: Sequence[tuple[str,
     ``examples`` are ``(comment, command line)`` pairs; a test parses every command line
     that starts with ``bayeslag``, so that they stay valid.
     """
-    return sub.add_parser(name, help=help, description=description or _sentence(help),
+    text = description or _sentence(help)
+    if "%(prog)" not in text:  # argparse %-formats help strings, a description only then
+        text = text.replace("%%", "%")
+    return sub.add_parser(name, help=help, description=text,
                           epilog=examples_text(examples), formatter_class=HelpFormatter)
 
 

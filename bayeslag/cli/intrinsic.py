@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from bayeslag.cli._common import CLIError, csv_list, print_json, seed, set_host_devices
+from bayeslag.cli._common import CLIError, parts_list, print_json, seed, set_host_devices
 from bayeslag.cli._help import add_command
 from bayeslag.cli._progress import StepBar, add_progress_option, progress_enabled
 
@@ -38,7 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", metavar="DIR", default=os.environ.get("BAYESLAG_DATA_DIR"),
                    help="real-data folder for the 'real' part (default: $BAYESLAG_DATA_DIR)")
     p.add_argument("--seed", type=seed, default=2026, help="seed of the simulations")
-    p.add_argument("--realisations", type=int, default=3, metavar="R",
+    p.add_argument("--realizations", "--realisations", dest="realisations", type=int,
+                   default=3, metavar="R",
                    help="JP-injected realisations of the discrimination part")
     p.add_argument("--lambda0", type=float, default=10.0, metavar="LAMBDA",
                    help="JP lag [s/TeV] the intrinsic lags mimic (misspecification)")
@@ -51,11 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen parts and print their tables."""
-    parts = csv_list(args.parts) or []
-    bad = [p for p in parts if p not in _PARTS]
-    if bad or not parts:
-        raise CLIError(f"--parts: unknown part(s) {', '.join(bad) or '(none)'}; choose from "
-                       f"{', '.join(_PARTS)}")
+    parts = parts_list(args.parts, _PARTS)
     if args.realisations < 1:
         raise CLIError(f"--realisations must be >= 1, got {args.realisations}")
     if args.num_chains < 2:

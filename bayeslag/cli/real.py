@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import os
 
-from bayeslag.cli._common import CLIError, add_cosmology_options, cosmology, csv_list, print_json
+from bayeslag.cli._common import (
+    CLIError,
+    add_cosmology_options,
+    cosmology,
+    csv_list,
+    parts_list,
+    print_json,
+)
 from bayeslag.cli._help import add_command
 from bayeslag.cli._progress import StepBar, add_progress_option, progress_enabled
 
@@ -57,11 +64,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--data DIR: give the data folder (or set BAYESLAG_DATA_DIR)")
     if not Path(args.data).is_dir():
         raise CLIError(f"--data {args.data}: not a folder")
-    parts = csv_list(args.parts) or []
-    bad = [p for p in parts if p not in _PARTS]
-    if bad or not parts:
-        raise CLIError(f"--parts: unknown part(s) {', '.join(bad) or '(none)'}; choose from "
-                       f"{', '.join(_PARTS)}")
+    parts = parts_list(args.parts, _PARTS)
     models = csv_list(args.models) or list(PAPER_MODELS)
 
     show = progress_enabled(args)

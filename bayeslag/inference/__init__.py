@@ -67,7 +67,7 @@ Modules
 workflow :func:`bayeslag.workflows.run_fit` and the command :mod:`bayeslag.cli.fit`.
 """
 from bayeslag.inference.config import POINTWISE_LIMIT, SamplerConfig
-from bayeslag.inference.datatree import build_datatree, write_posterior
+from bayeslag.inference.datatree import arviz_datatree, build_datatree, write_posterior
 from bayeslag.inference.diagnostics import (
     diagnose,
     fit_summary,
@@ -87,6 +87,7 @@ __all__ = [
     "POINTWISE_LIMIT",
     "GridPosterior",
     "SamplerConfig",
+    "arviz_datatree",
     "build_datatree",
     "default_chain_method",
     "default_target_accept",

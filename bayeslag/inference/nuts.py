@@ -347,6 +347,11 @@ def sample(model: LagModel, data: ModelData | Sequence[EventData], *, rng_key: A
     Returns
     -------
     xarray.DataTree
+        Named by the model's sites, as the evidence estimators read it (``lam``,
+        ``grb090510_lat.spectrum.index``, ``tau.SOURCE``; one ``event`` dimension per source).
+        :func:`bayeslag.inference.arviz_datatree` turns it into the ArviZ-native tree
+        that ``bayeslag fit`` writes to ``posterior.nc`` (identifier names that survive
+        attribute access, one event dimension per source, units, a ``prior`` group).
     """
     require_x64()
     if not isinstance(data, ModelData):

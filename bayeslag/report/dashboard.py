@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from bayeslag._internal.jsonio import atomic_path, atomic_write_text
+from bayeslag._internal.numbers import decimals as digit_place
 
 __all__ = ["GRID_PAGE", "MAX_PAIR", "PER_PAGE", "plot_dashboard", "round_to_mcse", "summary_table",
            "write_dashboard"]
@@ -250,7 +251,7 @@ def round_to_mcse(value: float | None, mcse: float | None) -> str:
     value = float(value)
     if mcse is None or not math.isfinite(float(mcse)) or float(mcse) <= 0:
         return f"{value:.4g}"
-    decimals = -math.floor(math.log10(float(mcse)))
+    decimals = -math.floor(math.log10(float(mcse)))  # the leading digit as it is (0.0099: 3)
     if value != 0 and not 1e-3 <= abs(value) < 1e5:  # scientific, as many digits as known
         digits = max(math.floor(math.log10(abs(value))) + decimals, 0)
         return f"{value:.{digits}e}"
@@ -269,7 +270,7 @@ def _two_digits(x: float | None) -> str:
         return "0"
     if not 1e-3 <= abs(x) < 1e5:
         return f"{x:.1e}"
-    decimals = 1 - math.floor(math.log10(abs(x)))
+    decimals = digit_place(abs(x), 2)
     return f"{round(x, decimals):.{max(decimals, 0)}f}"
 
 

@@ -42,6 +42,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from bayeslag._internal.numbers import finite as _finite
+from bayeslag._internal.numbers import significant_figures
 from bayeslag.report.markdown import code, lambda_unit, prior_text, sig, table
 
 __all__ = ["KINDS", "folder_kind", "intrinsic_markdown", "write_folder_report"]
@@ -159,19 +161,13 @@ def folder_kind(folder: str | Path) -> str:
 # numbers
 
 
-def _finite(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _digits(value: Any, uncertainty: Any) -> int:
     """Significant figures that put ``value``'s last digit at ``uncertainty``'s second digit.
 
-    Three when there is no usable uncertainty; between 1 and 6.
+    Three when there is no usable uncertainty; between 1 and 6 (the rule of the CLI's
+    printed numbers, :func:`bayeslag._internal.numbers.significant_figures`).
     """
-    if not _finite(value) or not _finite(uncertainty) or uncertainty <= 0 or value == 0:
-        return 3
-    last = math.floor(math.log10(uncertainty)) - 1
-    return min(6, max(1, math.floor(math.log10(abs(value))) - last + 1))
+    return significant_figures(value, uncertainty, sig=2, fallback=3, lowest=1, highest=6)
 
 
 def _by(value: Any, uncertainty: Any, none: str = "unbounded") -> str:

@@ -28,6 +28,7 @@ import csv
 import dataclasses
 import io
 import math
+import re
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -473,9 +474,13 @@ def safe_thresholds(paths: Sequence[Path]) -> list[float]:
 
 
 def hess_datasets(a: DL3Analysis, data_dir: Path, folder: Path | None,
-                  log: Callable[[str], None]) -> tuple[list[tuple[Any, Any]], list[Any],
-                                                        dict[str, Any]]:
+                  log: Callable[[str], None], *, runs: Sequence[int] | None = None
+                  ) -> tuple[list[tuple[Any, Any]], list[Any], dict[str, Any]]:
     """Per-run IRF data sets of the DL3 runs (and the naive no-IRF ones).
+
+    ``runs``: the OBS_IDs to use (their files ``*_obs_id_0NNNNN.fits.gz``), all runs of the
+    folder when None; the spectrum, the background and the thresholds then come from those
+    runs alone. An OBS_ID without its file is an error that names it.
 
     Returns
     -------
@@ -491,6 +496,16 @@ def hess_datasets(a: DL3Analysis, data_dir: Path, folder: Path | None,
     paths = sorted((data_dir / a.folder).glob("*.fits.gz"))
     if not paths:
         raise FileNotFoundError(f"no DL3 runs (*.fits.gz) in {data_dir / a.folder}")
+    if runs is not None:
+        by_id = {int(m.group(1)): p for p in paths
+                 if (m := re.search(r"obs_id_0*(\d+)\.fits\.gz$", p.name))}
+        missing = [r for r in runs if int(r) not in by_id]
+        if missing or not runs:
+            raise FileNotFoundError(
+                f"runs {', '.join(map(str, missing)) or '(none given)'}: no file "
+                f"*_obs_id_0NNNNN.fits.gz for them in {data_dir / a.folder} (there: "
+                f"{', '.join(map(str, sorted(by_id)))})")
+        paths = [by_id[int(r)] for r in sorted(set(int(r) for r in runs))]
     events = read_source_events(paths).events
     sel = Selection(ra_deg=a.ra, dec_deg=a.dec, on_radius_deg=a.on_radius)
     on, _ = apply_selection(events, sel)

@@ -12,7 +12,8 @@ from bayeslag.cli import build_parser, main
 from bayeslag.cli._help import HelpFormatter, examples_text, wrap_command
 
 #: The commands that run for more than a few seconds: they all take --progress/--no-progress.
-LONG_COMMANDS = ("simulate", "coverage", "fit", "compare", "reproduce", "real", "intrinsic")
+LONG_COMMANDS = ("simulate", "coverage", "fit", "compare", "reproduce", "real", "intrinsic",
+                 "design", "pulsar", "reconstruct")
 
 
 def _parsers(parser: argparse.ArgumentParser, name: str = "bayeslag"):
@@ -133,3 +134,44 @@ def test_help_of_a_command_exits_zero(capsys):
     assert exc.value.code == 0
     out = capsys.readouterr().out
     assert "Examples:" in out and "bayeslag limits --events grb.fits" in out
+
+
+@pytest.mark.parametrize("name", sorted(PARSERS))
+def test_help_shows_no_doubled_percent_sign(name):
+    """'95 %' in every help text: argparse %-formats option help and the command list, not a
+    description, so a '%%' written for the one must not show in the other."""
+    assert "%%" not in PARSERS[name].format_help(), name
+
+
+def test_ctrl_c_swallowed_by_a_gc_callback_still_exits_130(monkeypatch, capsys):
+    """A KeyboardInterrupt raised where Python ignores exceptions (a ``__del__``, as JAX's
+    gc callback in the fault suite's Ctrl-C case) exits 130 with one line, no traceback; the
+    command's own return is kept otherwise, and the hook is restored."""
+    import gc
+    import importlib
+    import sys
+
+    from bayeslag.cli import models
+
+    cli_main = importlib.import_module("bayeslag.cli.main")
+
+    class Interrupts:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    real_run = models.run
+
+    def run(args):
+        Interrupts()  # freed at once: its __del__ raises, Python reports it as unraisable
+        gc.collect()
+        return real_run(args)
+
+    hook = sys.unraisablehook
+    monkeypatch.setattr(models, "run", run)
+    assert cli_main.main(["models"]) == cli_main.EXIT_INTERRUPTED
+    err = capsys.readouterr().err
+    assert "bayeslag models: interrupted as the work finished" in err
+    assert "Traceback" not in err and err.count("\n") == 1
+    assert sys.unraisablehook is hook
+    monkeypatch.setattr(models, "run", real_run)
+    assert cli_main.main(["models"]) == 0

@@ -273,6 +273,7 @@ def test_bar_shown_in_a_real_terminal(tmp_path):
     assert f"wrote {out}" in text and out.exists()
 
 
+@pytest.mark.slow  # ~9 s of one worker: run by .ci/run (the default run's 5-minute bar)
 def test_coverage_status_line_counts_its_units(capsys):
     """``coverage --progress``: the simulation of each source, then the analysis (2 units),
     counted on stderr; the JSON on stdout is that of a run without the line."""

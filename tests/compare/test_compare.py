@@ -145,6 +145,7 @@ def test_reading_changes_compares_the_reading_not_its_number():
     assert out == {"DSR2": False, "SpaM": True}
 
 
+@pytest.mark.slow  # ~26 s of one worker: run by .ci/run (the default run's 5-minute bar)
 def test_on_progress_counts_every_unit_and_changes_no_number(grb_lag60):
     """compare_models' on_progress: planned with done = 0, then 1, 2, ... up to its total, the
     evidences equal to those without it; an exception from it propagates."""
@@ -169,3 +170,39 @@ def test_on_progress_counts_every_unit_and_changes_no_number(grb_lag60):
         compare_models(pairs, ["JP", "DSR1"], on_progress=stop, **kw)
     with pytest.raises(ValueError, match="on_progress"):
         compare_models(pairs, ["JP", "DSR1"], on_progress=3, **kw)
+
+
+@pytest.mark.slow  # a short NUTS run (~10 s on the 2-core AMD machine): run by .ci/run
+def test_savage_dickey_estimates_fail_one_at_a_time(grb_lag60, monkeypatch):
+    """A Savage–Dickey estimate that cannot be made is noted by its method and takes the other
+    estimate with it no more: with the KDE refused, the exact quadrature ratio is still
+    ln Z(nolag) − ln Z(card) (the same number by the evidence route, to 1e-6), and with the
+    quadrature refused the KDE row stays."""
+    import bayeslag.evidence as evidence
+
+    real = evidence.savage_dickey
+    pairs = [(grb_lag60, load_source(GRB))]
+    settings = dict(methods=["quadrature", "bridge"], lambda_prior="uniform:-400:400", seed=3,
+                    num_warmup=150, num_samples=200, num_chains=1)
+    for refused in ("kde", "quadrature"):
+        def fake(model, data, posterior=None, *, method="kde", _refused=refused, **kw):
+            if method == _refused:
+                raise ValueError(f"{_refused} refused by the test")
+            return real(model, data, posterior, method=method, **kw)
+
+        monkeypatch.setattr(evidence, "savage_dickey", fake)
+        r = compare_models(pairs, ["JP", "nolag"], **settings)
+        notes = r.config["notes"]
+        label = {"kde": "KDE", "quadrature": "quadrature"}[refused]
+        assert any(f"Savage–Dickey by {label} not applicable ({refused} refused" in n
+                   for n in notes), notes
+        sd = r.savage_dickey["JP"]
+        if refused == "kde":
+            assert set(sd) == {"log_bayes_factor_nolag_vs_model_quadrature",
+                               "log_posterior_density_at_0", "log_prior_density_at_0"}
+            exact = r.log_z("nolag")[0] - r.log_z("JP", "quadrature")[0]
+            assert sd["log_bayes_factor_nolag_vs_model_quadrature"] == pytest.approx(
+                exact, abs=1e-6)
+        else:
+            assert set(sd) == {"log_bayes_factor_nolag_vs_model_kde", "error_kde"}
+            assert math.isfinite(sd["log_bayes_factor_nolag_vs_model_kde"])

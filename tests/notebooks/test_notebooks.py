@@ -100,7 +100,8 @@ def test_notebook_executes(name, tmp_path, monkeypatch):
         assert re.search(r"ln B\(\\mathrm\{JP\}.*DSR2.* = -?\d+\.\d\d", conclusion)
 
 
-# 37-55 s: the GRB 090510 part of `bayeslag real` for two cards (card, limits, grid posteriors)
+# 37-55 s: the GRB 090510 part of `bayeslag real` for two cards (card, limits, grid
+# posteriors), then the H.E.S.S. runs' cards and limits, alone and with the burst
 @pytest.mark.slow
 def test_real_notebook_executes(data_dir, tmp_path, monkeypatch):
     text, markdown, images, conclusion = _execute("real", tmp_path, monkeypatch,
@@ -110,6 +111,11 @@ def test_real_notebook_executes(data_dir, tmp_path, monkeypatch):
     assert "select_psf_region" in markdown and "95 % limits" in markdown
     assert "JP posterior" in conclusion and "No data" not in conclusion
     assert re.search(r"\\Lambda > \d+\.?\d*\\,E", conclusion)
+    # the H.E.S.S. part: the DL3 runs' cards with the IRF likelihood, alone and with the burst
+    assert re.search(r"3 of 15 runs analysed \(OBS_ID 33789, 33790, 33791\), \d+ fit-band ON",
+                     text)
+    assert "| JP | H.E.S.S. runs |" in markdown and "| JP | H.E.S.S. + GRB 090510 |" in markdown
+    assert "PKS 2155-304" in conclusion and "H.E.S.S. runs and GRB 090510 together" in conclusion
 
 
 @pytest.mark.slow

@@ -396,10 +396,16 @@ def test_committed_pages_in_chromium(tmp_path):
     except LookupError as exc:
         pytest.skip(str(exc))
     problems = []
-    for rel in COMMITTED:
+    # the folders that bayeslag report does not re-render (their commands write the page)
+    written = {"design": "report.html", "pulsar": "results.html",
+               "reconstruct": "results.html"}
+    for rel in (*COMMITTED, *written):
         folder = REPO_ROOT / "results" / rel
-        page = folder / ("results.html" if rel.startswith("intrinsic/") else "report.html")
+        page = folder / (written.get(rel) or ("results.html" if rel.startswith("intrinsic/")
+                                               else "report.html"))
         if not page.is_file():
+            if rel in written:
+                problems.append(f"{rel}: no {page.name}")
             continue
         res = render(exe, page, tmp_path, width=1000)
         for im in res["images"]:

@@ -144,3 +144,15 @@ def test_real_grb090510_end_to_end(data_dir, tmp_path, capsys):
     assert lim["lambda_lim_high"] == pytest.approx(res["limits"][0]["lambda_lim_high"],
                                                    rel=1e-9)
     assert any(n.startswith("one source") for n in res["notes"])
+
+
+def test_hess_datasets_refuses_a_run_without_its_file(hess_dir):
+    """``hess_datasets(runs=...)``: an OBS_ID with no file in the folder is named, with the
+    runs that are there, before anything is read (the notebook's fast mode picks three runs)."""
+    from bayeslag.workflows.real import HESS_PKS2155, hess_datasets
+
+    data = hess_dir.parents[1]
+    with pytest.raises(FileNotFoundError, match=r"runs 12345: no file .*there: 33787, 33788"):
+        hess_datasets(HESS_PKS2155, data, None, print, runs=[33790, 12345])
+    with pytest.raises(FileNotFoundError, match=r"\(none given\)"):
+        hess_datasets(HESS_PKS2155, data, None, print, runs=[])
