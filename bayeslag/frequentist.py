@@ -53,6 +53,7 @@ from bayeslag.physics import (
     scale_from_lambda,
 )
 from bayeslag.sources import SourceCard, SourceModel, load_source
+from bayeslag.sources.pulsar import check_H0
 
 __all__ = [
     "DELTA_95",
@@ -540,6 +541,8 @@ def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
     theta = None if params is None else card.parameter_vector(params)
     # finite, representable and nonzero, before anything is compiled; check_kappa's numpy
     # quadrature is the one kappa_star jits (the same nodes), so nothing is compiled per card
+    for c in cards:  # a pulsar's z_eff must be made for this H0 (else Λ is silently off)
+        check_H0(c, cosmo.H0)
     kappas = [float(check_kappa(card, c.redshift, theta, cosmo, nonzero=True, source=c.name))
               for c in cards]
     datas = [d for d, _ in datasets]
@@ -819,6 +822,8 @@ def study_limits(batches: Mapping[str, EventData], models: Sequence[DispersionCa
         raise ValueError(f"all cards of a study must share one order, got {sorted(orders)}")
     (order,) = orders
     src_cards = {name: load_source(name) for name in batches}
+    for sc in src_cards.values():  # a pulsar's z_eff must be made for this H0
+        check_H0(sc, cosmo.H0)
     params = params or {}
     kappa = {c.name: {s: float(kappa_star(sc.redshift, c, params.get(c.name), cosmo))
                       for s, sc in src_cards.items()} for c in cards}

@@ -62,6 +62,7 @@ from bayeslag._internal.jaxtools import as_key, int_seed
 from bayeslag.cards import DispersionCard
 from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, delay, intrinsic_mu, kappa_star
 from bayeslag.sources import SourceCard, SourceModel, choose, load_source
+from bayeslag.sources.pulsar import check_H0
 
 #: Most events (all realisations) one :func:`simulate` call makes: XLA indexes with int32.
 MAX_BATCH_EVENTS = 2**31 - 1
@@ -454,6 +455,7 @@ def simulate(rng_key: Any, source: SourceCard | str | Path,
         disp = model if isinstance(model, DispersionCard) else cards.load(model)
         order, model_name = disp.order, disp.name
         theta = tuple(float(v) for v in disp.parameter_vector(params))
+        check_H0(card, cosmo.H0)  # a pulsar's z_eff must be made for this H0
         kappa = float(kappa_star(jnp.float64(card.redshift), disp, params, cosmo))
     if mode not in ("fixed", "poisson"):
         raise ValueError(f"mode must be 'fixed' or 'poisson', got {mode!r}")

@@ -32,6 +32,7 @@ __all__ = [
     "float_list",
     "nonnegative_int",
     "params",
+    "parts_list",
     "positive_int",
     "print_json",
     "profile_scan_warnings",
@@ -146,6 +147,22 @@ def csv_list(text: str | None) -> list[str] | None:
     if text is None:
         return None
     return [t.strip() for t in str(text).split(",") if t.strip()]
+
+
+def parts_list(text: str | None, choices: Sequence[str]) -> list[str]:
+    """``--parts LIST``: the named parts, each one of ``choices``; at least one.
+
+    Raises
+    ------
+    CLIError
+        Naming the unknown parts (or ``(none)``) and the choices.
+    """
+    parts = csv_list(text) or []
+    bad = [p for p in parts if p not in choices]
+    if bad or not parts:
+        raise CLIError(f"--parts: unknown part(s) {', '.join(bad) or '(none)'}; choose from "
+                       f"{', '.join(choices)}")
+    return parts
 
 
 def params(items: Sequence[str] | None) -> dict[str, float]:
@@ -545,6 +562,10 @@ def event_source_pairs(args: argparse.Namespace, select: Any = None
     pairs = []
     for patterns, name in event_groups(args):
         card = load_source(name)
+        if card.pulsar is not None and hasattr(args, "H0"):  # z_eff = H0 d/c at --H0
+            from bayeslag.sources.pulsar import for_H0
+
+            card = for_H0(card, args.H0)
         paths = [p for pattern in patterns for p in expand_events(pattern)]
         label = paths[0] if len(paths) == 1 else f"{paths[0]} (+{len(paths) - 1} files)"
         lst = read_event_group(paths, args)

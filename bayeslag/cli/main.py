@@ -15,13 +15,16 @@ from typing import Any, NoReturn
 from bayeslag.cli import (
     compare,
     coverage,
+    design,
     events,
     fit,
     intrinsic,
     kappa,
     limits,
     models,
+    pulsar,
     real,
+    reconstruct,
     report,
     reproduce,
     simulate,
@@ -63,7 +66,7 @@ class Parser(argparse.ArgumentParser):
 
 #: The command modules in the order ``bayeslag --help`` lists them.
 COMMANDS = (models, kappa, sources, simulate, events, source, limits, coverage, fit, compare,
-            reproduce, real, intrinsic, report)
+            reproduce, real, intrinsic, design, pulsar, reconstruct, report)
 
 
 #: The examples of ``bayeslag --help``.
@@ -121,14 +124,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 0
+    swallowed = _SwallowedInterrupt()
     try:
         if not args.no_cache:
             from bayeslag._internal.cache import enable_compilation_cache
 
             args.cache_dir = enable_compilation_cache()
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), swallowed:
             warnings.showwarning = _one_line_warning(args.command)
-            return args.run_command(args)
+            status = args.run_command(args)
+        if swallowed.seen:  # Ctrl-C landed where Python ignores exceptions: still say so
+            print(f"bayeslag {args.command}: interrupted as the work finished (Ctrl-C reached "
+                  "a garbage-collection callback, where Python cannot stop the command); its "
+                  "outputs are complete", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        return status
     except BaseException as exc:  # every failure becomes one line
         if isinstance(exc, SystemExit | GeneratorExit):
             raise
@@ -137,6 +147,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         status, message = describe_failure(exc, args)
         print(f"bayeslag {args.command}: {message}", file=sys.stderr)
         return status
+
+
+class _SwallowedInterrupt:
+    """Records a Ctrl-C that Python could only report as "Exception ignored".
+
+    While active, a KeyboardInterrupt raised inside a garbage-collection callback or a
+    ``__del__`` (e.g. JAX's ``_xla_gc_callback``) sets :attr:`seen` instead of printing a
+    traceback; every other unraisable exception goes to the previous hook.
+    """
+
+    def __init__(self) -> None:
+        self.seen = False
+        self._previous: Any = None
+
+    def _hook(self, unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            self.seen = True
+        else:
+            self._previous(unraisable)
+
+    def __enter__(self) -> _SwallowedInterrupt:
+        self._previous = sys.unraisablehook
+        sys.unraisablehook = self._hook
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        sys.unraisablehook = self._previous
 
 
 def describe_failure(exc: BaseException, args: argparse.Namespace) -> tuple[int, str]:

@@ -42,9 +42,13 @@ def run(args: argparse.Namespace) -> int:
              "approximate": c.approximate, "note": c.note, "references": list(c.references),
              "path": c.path} for c in cards]})
         return 0
-    rows = [[c.name, c.instrument, f"{c.redshift:g}", f"{c.t_min:g}-{c.t_max:g}",
+    # a pulsar (issue 17) shows its distance and its phase window
+    rows = [[c.name, c.instrument,
+             f"{c.redshift:g}" if c.pulsar is None else f"{c.distance_kpc:g} kpc",
+             f"{c.t_min:g}-{c.t_max:g}" if c.pulsar is None
+             else f"φ {c.pulsar.phase_min:g}-{c.pulsar.phase_max:g}",
              f"{c.e_min:g}-{c.e_max:g}", str(c.num_events), c.template_kind,
-             f"{1 - c.signal_fraction:g}", "yes" if c.approximate else "no"] for c in cards]
+             f"{1 - c.signal_fraction:.3g}", "yes" if c.approximate else "no"] for c in cards]
     # at most 100 columns (as `bayeslag models`): the template kind wraps after "_"
     print(fit_table(rows, ["name", "instrument", "z", "window [s]", "E [TeV]", "events",
                            "template", "bkg", "approx"], width=TABLE_WIDTH, wrap={6: 8},

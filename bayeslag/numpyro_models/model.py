@@ -56,6 +56,7 @@ from bayeslag.sources import (
     SourceModel,
     load_source,
 )
+from bayeslag.sources.pulsar import check_H0
 
 # arviz-base imports numpyro lazily (importlib.util.LazyLoader): when it was imported first,
 # sys.modules["numpyro"] is a lazy stub, and a first `from numpyro.distributions import ...`
@@ -136,6 +137,8 @@ class LagModel:
             raise ValueError("a model needs at least one source")
         if len(set(names)) != len(names):
             raise ValueError(f"each source may appear once in a combination, got {names}")
+        for s in self.sources:  # a pulsar's z_eff must be made for this H0
+            check_H0(s, cosmo.H0)
         lam_prior = priors.lam if priors.lam is not None else default_lambda_prior(
             card, self.sources, cosmo)
         self.priors = PriorConfig(lam=lam_prior, parameters=dict(priors.parameters),

@@ -440,6 +440,16 @@ def _verdicts(checks: Sequence[Check], cfg: Mapping[str, Any]) -> list[str]:
                      "and NewJP2) and states no result. The checks below are this run's own, "
                      "for the same figures at I = 2, and the limits beside the published "
                      "quadratic ones.")
+        if "grb190114c_magic" in cfg["sources"] and cfg.get("injected_model"):
+            lines.append("**Caveat for the injected sets (Figs. 3–4):** GRB 190114C's template "
+                         "starts abruptly, so at I = 2 and this lag its −2 ln L(μ) jumps "
+                         "wherever a photon crosses the start; the study's C¹ interpolant in μ "
+                         "smooths the jumps, and the 95 % intervals of GRB 190114C and of the "
+                         "combinations that contain it cover the injected λ far less often "
+                         "than 95 % (measured against the exact likelihood by "
+                         "`benchmarks/order2_cliff.py`; numbers in the README, *The quadratic "
+                         "order*). The no-lag limits of Fig. 2 and the published-limit table "
+                         "are not affected.")
     else:
         lines.append(f"**None of the paper's statements applies to this run**: the paper's "
                      f"Figs. 3 and 4 concern JP-injected sets compared with JP, this run "

@@ -36,6 +36,11 @@ file and the key):
   below 1e60);
 * background fractions in [0, 1) with sum < 1, at most 16 backgrounds
   (:data:`MAX_BACKGROUNDS`);
+* pulsar cards (``distance_kpc`` instead of ``redshift``, issue 17): ``distance_kpc`` in
+  [1e-3, 100] kpc, a ``[pulsar]`` table (ephemeris, phase window, off-pulse interval) and a
+  ``phase_gaussians`` template, ``[window]`` with energies only; checked by
+  :func:`bayeslag.sources.pulsar.parse_pulsar` (the window becomes [φ_min, φ_max]/ν in pulse
+  time, ``redshift`` z_eff = H0 d/c at H0 = 73);
 * the optional ``[provenance]`` table (how the card was built: command, selection, fitted
   values with uncertainties) is free-form: nested tables and arrays of strings, integers,
   finite floats and booleans (no dates), at most :data:`MAX_PROVENANCE_CHARS` characters as
@@ -67,6 +72,7 @@ from bayeslag._internal.toml import (
 )
 from bayeslag.physics import Z_MAX
 from bayeslag.sources.model import SourceCard, SourceModel
+from bayeslag.sources.pulsar import parse_pulsar, pulsar_redshift
 from bayeslag.sources.spectra import PowerLaw, PowerLawCutoff, cutoff_acceptance
 from bayeslag.sources.templates import (
     AsymmetricGaussianPulses,
@@ -133,11 +139,11 @@ _CUTOFF_MIN = 0.1  # e_cut >= _CUTOFF_MIN × e_min
 CARD_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-.]*$")
 _TOP_KEYS = {"name", "title", "instrument", "redshift", "num_events", "e_ref", "approximate",
              "note", "references", "aliases", "window", "signal", "backgrounds",
-             "provenance", "class"}
+             "provenance", "class", "distance_kpc", "pulsar"}
 #: Source classes a card's ``class`` may name (the populations of the hierarchical
 #: intrinsic-lag model; same list as :data:`bayeslag.priors.SOURCE_CLASSES`).
 SOURCE_CLASSES = ("agn_flare", "grb", "pulsar")
-_TOP_REQUIRED = {"name", "redshift", "num_events", "window", "signal"}
+_TOP_REQUIRED = {"name", "num_events", "window", "signal"}  # and redshift or distance_kpc
 _WINDOW_KEYS = {"t_min", "t_max", "e_min", "e_max"}
 _SIGNAL_KEYS = {"template", "spectrum"}
 _BACKGROUND_KEYS = {"name", "fraction", "spectrum"}
@@ -352,7 +358,13 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
     if not CARD_NAME.match(name):
         raise CardError(path, "name", f"card name {name!r} must start with a letter and "
                         "contain only letters, digits, '_', '-' and '.'")
-    redshift = get_float(path, data, "redshift")
+    is_pulsar = "distance_kpc" in data or "pulsar" in data
+    if is_pulsar and "redshift" in data:
+        raise CardError(path, "redshift", "a pulsar card gives distance_kpc, not a redshift "
+                        "(its z_eff = H0 d/c is derived)")
+    if is_pulsar and "distance_kpc" not in data:
+        raise CardError(path, "distance_kpc", "a card with a [pulsar] table needs distance_kpc")
+    redshift = 0.0 if is_pulsar else get_float(path, data, "redshift")
     if redshift < 0.0:
         raise CardError(path, "redshift", f"expected a redshift >= 0, got {redshift}")
     check_range(path, "redshift", redshift, *REDSHIFT_RANGE,
@@ -373,6 +385,14 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
         raise CardError(path, "approximate", f"expected true or false, got {approximate!r}")
 
     window = _get_table(path, data, "window", "")
+    pulsar = None
+    if is_pulsar:  # the window in time is the phase window in pulse time φ/ν
+        check_keys(path, window, "window.", {"e_min", "e_max"}, {"e_min", "e_max"})
+        signal = _get_table(path, data, "signal", "")
+        pulsar = parse_pulsar(path, data, signal.get("template"))
+        redshift = pulsar_redshift(pulsar.distance_kpc)
+        window = {**window, "t_min": pulsar.phase_min / pulsar.frequency,
+                  "t_max": pulsar.phase_max / pulsar.frequency}
     check_keys(path, window, "window.", _WINDOW_KEYS, _WINDOW_KEYS)
     t_min, t_max, e_min, e_max = (get_float(path, window, k, "window.")
                                   for k in ("t_min", "t_max", "e_min", "e_max"))
@@ -399,8 +419,9 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
 
     signal = _get_table(path, data, "signal", "")
     check_keys(path, signal, "signal.", _SIGNAL_KEYS, _SIGNAL_KEYS)
-    template = _parse_template(path, _get_table(path, signal, "template", "signal."),
-                               t_min, t_max)
+    template = (pulsar.template() if pulsar is not None else
+                _parse_template(path, _get_table(path, signal, "template", "signal."),
+                                t_min, t_max))
     spectrum = _parse_spectrum(path, _get_table(path, signal, "spectrum", "signal."),
                                "signal.spectrum.", e_min, e_max)
 
@@ -455,6 +476,7 @@ def _parse_source(path: Path, data: dict[str, Any]) -> SourceCard:
         aliases=tuple(aliases),
         provenance=_parse_provenance(path, data),
         source_class=source_class,
+        pulsar=pulsar,
     )
 
 

@@ -124,6 +124,10 @@ class SourceCard:
     source_class : str
         The card's ``class`` (``agn_flare``, ``grb``, ``pulsar``; ``""`` when not given): the
         population of the hierarchical intrinsic-lag model.
+    pulsar : bayeslag.sources.pulsar.PulsarSpec or None
+        A pulsar card's distance, ephemeris, phase window and pulse in phase; its ``redshift``
+        is then z_eff = H0 d/c at H0 = 73, its window and template are in pulse time φ/ν
+        (:mod:`bayeslag.sources.pulsar`).
     """
 
     name: str
@@ -146,6 +150,12 @@ class SourceCard:
     aliases: tuple[str, ...] = ()
     provenance: str = ""
     source_class: str = ""
+    pulsar: Any = None
+
+    @property
+    def distance_kpc(self) -> float | None:
+        """A pulsar card's distance [kpc] (None for the other cards)."""
+        return None if self.pulsar is None else float(self.pulsar.distance_kpc)
 
     @property
     def provenance_table(self) -> dict[str, Any]:

@@ -384,8 +384,9 @@ def test_source_card_at_the_bounds_loads(tmp_path):
 def test_builtin_source_cards_still_load(cli):
     """The built-in source cards are inside every bound (``bayeslag sources``)."""
     out = cli("sources", "--json").ok()
-    # the paper's four and the GRB 090510 card built from the LAT photons (issue 13)
-    assert len(json.loads(out.stdout)["sources"]) == 5
+    # the paper's four, the GRB 090510 card built from the LAT photons (issue 13) and the
+    # MAGIC Crab pulsar (issue 17)
+    assert len(json.loads(out.stdout)["sources"]) == 6
 
 
 # ----------------------------------------------------------------------------------------------

@@ -180,8 +180,9 @@ DATASETS = {
 }
 
 
-@pytest.mark.parametrize("case", [  # "full", "low_energy": ~10 s each, run by .ci/run (5-min bar)
-    pytest.param(c, marks=pytest.mark.slow) if c in ("full", "low_energy") else c
+@pytest.mark.parametrize("case", [  # the three ~10 s cases: slow, run by .ci/run (5-min bar)
+    pytest.param(c, marks=pytest.mark.slow) if c in ("full", "low_energy", "realisation_13")
+    else c
     for c in sorted(DATASETS)])
 def test_lag_limits_match_brute_force(case):
     """lag_limits on one source (JP) against brute_force on the general-path L over the same

@@ -58,8 +58,9 @@ def quad(f, a, b, points=()):
 
 
 def test_available_sources_lists_the_builtin_cards():
-    # the paper's four cards and the GRB 090510 card built from the LAT photons (issue 13)
-    assert available_sources() == sorted([*CARDS, "grb090510_lat_data"])
+    # the paper's four cards, the GRB 090510 card built from the LAT photons (issue 13) and
+    # the MAGIC Crab pulsar (issue 17)
+    assert available_sources() == sorted([*CARDS, "grb090510_lat_data", "crab_magic"])
 
 
 def test_cards_match_the_issue_table():
@@ -128,8 +129,8 @@ def test_load_by_name_path_and_case():
 
 
 def test_unknown_name_lists_available():
-    with pytest.raises(KeyError, match="unknown source 'crab'; available: grb090510_lat, "
-                                       "grb090510_lat_data, grb190114c_magic, "
+    with pytest.raises(KeyError, match="unknown source 'crab'; available: crab_magic, "
+                                       "grb090510_lat, grb090510_lat_data, grb190114c_magic, "
                                        "mkn501_magic2005, pks2155_hess2006"):
         load_source("crab")
 

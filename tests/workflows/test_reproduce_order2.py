@@ -163,6 +163,16 @@ def test_report_names_order_2_and_the_published_limits(order2):
     assert "Λ₂ (order I = 2)" in md and "in units of the Planck energy" not in md
     assert "None of the paper's statements applies at I = 2" in md
     assert "statements of the paper agree" not in md
+    # the template-cliff caveat of GRB 190114C's injected sets is in the finding, and only
+    # where that source is in the run
+    assert "**Caveat for the injected sets (Figs. 3–4):** GRB 190114C" in md
+    import copy
+
+    without = copy.deepcopy(tables)
+    without.config["sources"] = [s for s in without.config["sources"]
+                                 if s != "grb190114c_magic"]
+    assert "Caveat for the injected sets" not in paper_report_markdown(
+        without, checks, FIGURES, RECORD, {})
     assert "s TeV⁻²" in md and "s TeV⁻¹" not in md
     assert "Λ₂ = (H0 λ)^(-1/2) = 1.00e11 GeV" in md
     for src, pub in PUBLISHED_QUADRATIC_LIMITS.items():
