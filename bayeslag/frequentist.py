@@ -53,7 +53,7 @@ from bayeslag.physics import (
     scale_from_lambda,
 )
 from bayeslag.sources import SourceCard, SourceModel, load_source
-from bayeslag.sources.pulsar import check_H0
+from bayeslag.sources.pulsar import check_H0, no_first_order_note, no_first_order_pulsars
 
 __all__ = [
     "DELTA_95",
@@ -445,7 +445,8 @@ def _recrossing_notes(crossings: Sequence[float], low: float | None, high: float
 def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str],
                    num_events: int, kappas: Sequence[float], H0: float,
                    inner: tuple[float, float] | None = None,
-                   profile: Profile | None = None, f: Any = None) -> LagLimits:
+                   profile: Profile | None = None, f: Any = None,
+                   blind: Sequence[str] = ()) -> LagLimits:
     f_min = float(res.f_min)
     diag: dict[str, Any] = {}
     if profile is not None:
@@ -477,6 +478,15 @@ def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str
         sup = float(scale_from_lambda(low, card.order, H0))
     else:
         notes.append("λ_lim,low ≥ 0: the interval excludes every superluminal λ")
+    if blind and len(blind) == len(names):  # every source a pulsar with k₁ = 0
+        shown = ", ".join(f"{side} {v:.3g} GeV" for side, v in (("subluminal", sub),
+                                                               ("superluminal", sup))
+                          if v is not None)
+        notes.append(no_first_order_note(card.name, blind, shown))
+        sub = sup = None
+    elif blind:
+        notes.append(f"the pulsar(s) {', '.join(blind)} add no first-order constraint on "
+                     f"{card.name} (k₁ = 0): the limits come from the other sources")
     if any(k < 0 for k in kappas):
         notes.append("κ_* < 0 for " + ", ".join(n for n, k in zip(names, kappas, strict=True)
                                                  if k < 0)
@@ -523,6 +533,7 @@ class _Setup:
     datas: list[EventData]
     grid: jax.Array  # μ for one source, λ for a combination
     num_events: int
+    blind: tuple[str, ...] = ()  # pulsars with k₁ = 0 for this card (no first-order lag)
 
 
 def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
@@ -554,7 +565,9 @@ def _setup(datasets: Sequence[tuple[EventData, SourceCard | str]],
             grid = mu_grid(cards[0], card.order, num=num_grid, span=span)
     else:
         grid = lambda_grid(cards, kappas, card.order, num=num_grid, span=span)
-    return _Setup(card, names, kappas, [m for _, m in cards_models], datas, grid, num_events)
+    blind = no_first_order_pulsars(card, cards, theta)
+    return _Setup(card, names, kappas, [m for _, m in cards_models], datas, grid, num_events,
+                  blind)
 
 
 def _lambda_profile(st: _Setup, values: Any) -> Profile:
@@ -671,7 +684,8 @@ def lag_limits(datasets: Sequence[tuple[EventData, SourceCard | str]],
         res, values = _combined_profile_jit(st.datas, st.models, st.kappas, order, st.grid)
         inner = (float(st.grid[1]), float(st.grid[-2]))
     return _limits_record(res, st.card, st.names, st.num_events, st.kappas, cosmo.H0, inner,
-                          profile=_lambda_profile(st, values), f=_lambda_function(st))
+                          profile=_lambda_profile(st, values), f=_lambda_function(st),
+                          blind=st.blind)
 
 
 def lag_limits_many(datasets: Sequence[tuple[EventData, SourceCard | str]],
@@ -734,7 +748,7 @@ def lag_limits_many(datasets: Sequence[tuple[EventData, SourceCard | str]],
         inner = (float(grid[1]) / k, float(grid[-2]) / k)
         out.append(_limits_record(res, card, st.names, st.num_events, st.kappas, cosmo.H0,
                                   inner, profile=_lambda_profile(st, values),
-                                  f=_lambda_function(st)))
+                                  f=_lambda_function(st), blind=st.blind))
     return out
 
 

@@ -11,6 +11,7 @@ existing file unless asked. :func:`template_table` turns a template NamedTuple i
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
 import os
 import re
@@ -22,7 +23,8 @@ import numpy as np
 
 from bayeslag._internal.jsonio import atomic_write_text, to_plain
 
-__all__ = ["card_dict", "card_toml", "template_table", "toml_string", "write_card"]
+__all__ = ["card_dict", "card_toml", "package_version", "template_table", "toml_plain",
+           "toml_string", "write_card"]
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 #: Card template kinds of the template classes of bayeslag.sources.templates.
@@ -194,3 +196,25 @@ def write_card(card: Mapping[str, Any], path: str | os.PathLike[str], *,
     if (p.exists() or p.is_symlink()) and not overwrite:
         raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
     return atomic_write_text(p, card_toml(card))
+
+
+def package_version() -> str:
+    """The installed bayeslag version ("unknown" in a bare checkout)."""
+    try:
+        return importlib.metadata.version("bayeslag")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - bare checkout
+        return "unknown"
+
+
+def toml_plain(obj: Any) -> Any:
+    """Plain values for TOML: None and non-finite floats dropped, tuples as lists."""
+    plain = to_plain(obj, nonfinite_as_none=True)
+
+    def walk(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {str(k): walk(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list):
+            return [walk(x) for x in v if x is not None]
+        return v
+
+    return walk(plain)

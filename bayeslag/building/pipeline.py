@@ -24,7 +24,6 @@ name as their ``source``) atomically.
 
 from __future__ import annotations
 
-import importlib.metadata
 import math
 import os
 import shlex
@@ -37,7 +36,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from bayeslag._internal.jsonio import git_revision, to_plain
+from bayeslag._internal.jsonio import git_revision
 from bayeslag.building.background import (
     BACKGROUND_METHODS,
     BackgroundEstimate,
@@ -45,7 +44,13 @@ from bayeslag.building.background import (
     off_pulse_background,
     reflected_background,
 )
-from bayeslag.building.cardio import card_dict, template_table, write_card
+from bayeslag.building.cardio import (
+    card_dict,
+    package_version,
+    template_table,
+    toml_plain,
+    write_card,
+)
 from bayeslag.building.selection import (
     BuildError,
     SourceEvents,
@@ -248,27 +253,6 @@ def _check_template_options(builder: Callable[..., Any], options: Mapping[str, A
                          field="template_options")
 
 
-def _version() -> str:
-    try:
-        return importlib.metadata.version("bayeslag")
-    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - bare checkout
-        return "unknown"
-
-
-def _clean(obj: Any) -> Any:
-    """Plain values for TOML: None and non-finite floats dropped, tuples as lists."""
-    plain = to_plain(obj, nonfinite_as_none=True)
-
-    def walk(v: Any) -> Any:
-        if isinstance(v, dict):
-            return {str(k): walk(x) for k, x in v.items() if x is not None}
-        if isinstance(v, list):
-            return [walk(x) for x in v if x is not None]
-        return v
-
-    return walk(plain)
-
-
 def build_source(source: SourceEvents | EventList, config: BuildConfig, *,
                  template_builder: TemplateBuilder | None = None,
                  command: Sequence[str] | None = None, provenance: bool = True
@@ -392,10 +376,10 @@ def build_source(source: SourceEvents | EventList, config: BuildConfig, *,
     prov = None
     if provenance:
         offset = sel.reference_offset(events)
-        prov = _clean({
+        prov = toml_plain({
             "command": shlex.join(["bayeslag", *(command if command is not None
                                                 else sys.argv[1:])]),
-            "bayeslag_version": _version(),
+            "bayeslag_version": package_version(),
             "git_revision": git_revision(),
             "events": {"origin": events.meta.origin, "paths": [str(p) for p in source.paths],
                        "num_read": len(events), "instrument": events.meta.instrument,

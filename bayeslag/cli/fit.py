@@ -64,7 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="uniform:LOW:HIGH | normal:MU:SIGMA | "
                    "loguniform-scale:LAMBDA_MIN_GEV:LAMBDA_MAX_GEV | fixed:VALUE "
                    "(λ in s/TeV^I; overrides the file's [lambda]; default: uniform on ±4 × "
-                   "the λ that moves the highest-energy photons by one window length)")
+                   "the λ that moves the highest-energy photons by one window length; at a pulsar "
+                   "by at most half a period)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="hold a card parameter at a value, e.g. eta3=1 (repeatable; default: "
                    "free parameters get their prior)")
@@ -179,8 +180,14 @@ def print_fit_summary(summary: Mapping[str, Any], out: Path) -> None:
                                        "superluminal")):
             scale = format_scale(summary.get(key), PLANCK_ENERGY_GEV,
                                  digits=significant_digits(text), none="")
-            print(f"  lambda {word} {text} (95 %), "
-                  + (f"Lambda > {scale} {side}" if scale else f"no {side} limit on Lambda"))
+            if scale:
+                tail = f"Lambda > {scale} {side}"
+            elif summary.get("no_first_order_constraint"):
+                tail = (f"no first-order constraint on Lambda {side} "
+                        "(k₁ = 0: lambda_notes, summary.json)")
+            else:
+                tail = f"no {side} limit on Lambda"
+            print(f"  lambda {word} {text} (95 %), " + tail)
     for name, p in summary.get("parameters", {}).items():
         if name == "lam":
             continue

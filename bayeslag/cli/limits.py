@@ -194,8 +194,12 @@ def _print_result(result: Any) -> None:
              if sigma is not None else ""))
     print(f"  lambda_lim_low  = {lo}")
     print(f"  lambda_lim_high = {hi}")
+    blind = any(n.startswith("no first-order constraint") for n in result.notes)
     for text, gev, side in ((hi, result.Lambda_limit_subluminal_GeV, "subluminal"),
                             (lo, result.Lambda_limit_superluminal_GeV, "superluminal")):
+        if blind:  # a pulsar and a card with k₁ = 0 (see the note)
+            print(f"  Lambda: no first-order constraint {side} (k₁ = 0, see the note)")
+            continue
         print(f"  Lambda > {format_scale(gev, PLANCK_ENERGY_GEV, significant_digits(text))} "
               f"{side}")
     if len(result.crossings) > 2:

@@ -29,6 +29,7 @@ from bayeslag.cli._help import add_command
 from bayeslag.cli._selection import (
     OPTION_OF_FIELD,
     add_selection_options,
+    apply_selection_args,
     parse_range,
     selection_cli_error,
     selection_from_args,
@@ -49,14 +50,17 @@ _BUILD_OPTIONS = {"events": "--events", "template_band": "--template-band",
                   "off_pulse": "--off-pulse", "redshift": "--redshift",
                   "t_window": "--t-window", "events_out": "--events-out",
                   "name": "--name", "template_options": "--template-option",
+                  "site": "--site", "ephemeris": "--ephemeris",
                   **OPTION_OF_FIELD}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``source`` command and its ``build`` action."""
-    p = add_command(sub, "source", help="build a source card from photon data (source build)",
-                    description="Source cards from photon data; the one ACTION is build "
-                    "(bayeslag source build --help).", examples=[("", _LAT_EXAMPLE)])
+    p = add_command(sub, "source", help="build a source card from photon data (source "
+                    "build, source build-pulsar)",
+                    description="Source cards from photon data: ACTION build (flares, GRBs; "
+                    "bayeslag source build --help) or build-pulsar (a pulsar's folded photons; "
+                    "bayeslag source build-pulsar --help).", examples=[("", _LAT_EXAMPLE)])
     actions = p.add_subparsers(dest="source_action", metavar="ACTION")
     b = add_command(actions, "build", help="select photons, build the template, fit the "
                     "spectrum and background, write the card and the events",
@@ -112,7 +116,198 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(run_command=run)
+    _register_pulsar(actions)
     p.set_defaults(run_command=_no_action)
+
+
+_PULSAR_EXAMPLE = ("bayeslag source build-pulsar --events 'crab_runs/*.fits.gz' --ephemeris "
+                   "crab_magic --name crab_data --barycentre --template-band 0.1:0.4 "
+                   "--fit-band 0.4:7 --on-region 0.12 --out crab.toml --events-out "
+                   "crab_events.csv")
+
+
+_PULSAR_DESCRIPTION = (
+    "Reads photon lists with absolute times (FITS with MJDREF and TIMESYS), converts the times "
+    "to TDB seconds since the ephemeris epoch of the --ephemeris pulsar card, barycentred with "
+    "astropy (built-in ERFA ephemeris, no download) with --barycentre, folds them with the "
+    "card's frequency and its derivatives, fits one Gaussian pulse (unbinned, on a flat "
+    "background) to the --template-band photons in the card's phase window, estimates the "
+    "fit band's background from its off-pulse phases (flat in phase, its spectrum a power "
+    "law), fits the pulse's spectrum, and writes a pulsar card (--out) and the fit-band events "
+    "of the window with TIME = pulse time φ/ν (--events-out), so that bayeslag limits --events "
+    "EVENTS --source CARD runs directly. Files whose TIMEREF says the times are local are "
+    "refused without --barycentre; Fermi-LAT (spacecraft) times must be barycentred with "
+    "gtbary first.")
+
+
+def _register_pulsar(actions: argparse._SubParsersAction) -> None:
+    """The ``build-pulsar`` action: a pulsar card and its folded events from photon data."""
+    b = add_command(actions, "build-pulsar", help="fold the photons with a pulsar card's "
+                    "ephemeris (barycentred with astropy), fit the pulse to the low-energy "
+                    "photons and the background to the off-pulse phases, write the card and "
+                    "the folded events",
+                    description=_PULSAR_DESCRIPTION,
+                    examples=[("H.E.S.S.-like DL3 runs of a pulsar (site from GEOLON/GEOLAT/"
+                               "ALTITUDE, direction from RA_OBJ/DEC_OBJ), then its limits",
+                               _PULSAR_EXAMPLE),
+                              ("", "bayeslag limits --events crab_events.csv --source "
+                               "crab.toml --model JP,CInd")])
+    b.add_argument("--events", action="append", required=True, metavar="PATH|'GLOB'",
+                   help="event file(s) with absolute times (FITS with MJDREF and TIMESYS); "
+                   "several DL3 runs form one source")
+    b.add_argument("--ephemeris", required=True, metavar="NAME|CARD.toml",
+                   help="the pulsar card whose ephemeris (epoch_mjd in TDB), distance, phase "
+                   "window, off-pulse phases and pulse guess are used")
+    frame = b.add_mutually_exclusive_group()
+    frame.add_argument("--barycentre", "--barycenter", action="store_true",
+                       help="times were recorded at the observatory: barycentre them "
+                       "(astropy; site from the file's GEOLON/GEOLAT/ALTITUDE or --site)")
+    frame.add_argument("--barycentric", action="store_true",
+                       help="the times are barycentric TDB already (needed when the file "
+                       "does not say so with TIMEREF = 'SOLARSYSTEM')")
+    b.add_argument("--site", default=None, metavar="LON,LAT,HEIGHT",
+                   help="observatory longitude [deg], latitude [deg], height [m] (default: "
+                   "the file's GEOLON/GEOLAT/ALTITUDE)")
+    b.add_argument("--on-bad", choices=("raise", "drop"), default="raise",
+                   help="rows with NaN/inf or non-positive values: error (default) or drop")
+    b.add_argument("--name", required=True, help="card name")
+    b.add_argument("--title", default="", help="card title (default: the name)")
+    b.add_argument("--note", default="", help="card note (default: a generated sentence)")
+    add_selection_options(b)
+    b.add_argument("--template-band", required=True, metavar="LO:HI",
+                   help="energy band of the pulse-template photons [TeV]")
+    b.add_argument("--fit-band", required=True, metavar="LO:HI",
+                   help="energy band of the lag fit [TeV] (the card's e_min:e_max)")
+    b.add_argument("--spectrum", choices=("power_law", "power_law_cutoff"),
+                   default="power_law", help="spectral model of the pulse's fit-band photons")
+    b.add_argument("--out", required=True, metavar="CARD.toml", help="card to write")
+    b.add_argument("--events-out", default=None, metavar="EVENTS.csv",
+                   help="write the fit-band events of the phase window, TIME = pulse time "
+                   "φ/ν [s] (CSV or FITS)")
+    b.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(run_command=run_pulsar)
+
+
+def _site(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    parts = [t.strip() for t in str(text).split(",")]
+    try:
+        values = tuple(float(t) for t in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise CLIError(f"--site expects LON,LAT,HEIGHT (deg, deg, m), got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _timeref(paths: Any) -> str:
+    """The TIMEREF of the first FITS file's EVENTS header, upper case ('' if none)."""
+    from astropy.io import fits
+
+    for p in paths:
+        try:
+            return str(fits.getheader(p, "EVENTS").get("TIMEREF", "")).strip().upper()
+        except (OSError, KeyError, IndexError):
+            return ""
+    return ""
+
+
+def run_pulsar(args: argparse.Namespace) -> int:
+    """``source build-pulsar``: fold, fit the pulse and background, write the card."""
+    from bayeslag.building.pulsar import (
+        TIMEREF_BARYCENTRIC,
+        TIMEREF_LOCAL,
+        PulsarBuildConfig,
+        build_pulsar_source,
+        site_from_header,
+        write_pulsar_build,
+    )
+    from bayeslag.building.selection import BuildError, read_source_events
+    from bayeslag.events import EventListError, SelectionError
+    from bayeslag.sources import load_source
+
+    outputs = [args.out] + ([args.events_out] if args.events_out else [])
+    check_outputs(outputs, args.overwrite, "--out/--events-out")
+    template_band = parse_range(args.template_band, "--template-band", "TeV")
+    fit_band = parse_range(args.fit_band, "--fit-band", "TeV")
+    site = _site(args.site)
+    try:
+        card = load_source(args.ephemeris)
+    except (ValueError, KeyError, FileNotFoundError) as exc:
+        raise CLIError(f"--ephemeris: {cli_message(str(exc))}") from None
+    if card.pulsar is None:
+        raise CLIError(f"--ephemeris {args.ephemeris!r} is not a pulsar card (it has no "
+                       "distance_kpc and [pulsar] table)")
+    t0 = time.perf_counter()
+    try:
+        source = read_source_events(args.events, on_bad=args.on_bad)
+    except BuildError as exc:
+        raise _build_error(exc) from None
+    except EventListError as exc:
+        raise CLIError(cli_message(str(exc))) from None
+    timeref = _timeref(source.paths)
+    if timeref in TIMEREF_LOCAL and not args.barycentre:
+        raise CLIError(f"the times of {source.paths[0]} are not barycentric (TIMEREF = "
+                       f"{timeref!r}): give --barycentre (a ground observatory) or barycentre "
+                       "them first (Fermi-LAT: gtbary); folding local times smears the pulse "
+                       "by up to ±499 s")
+    if timeref in TIMEREF_BARYCENTRIC and args.barycentre:
+        raise CLIError(f"--barycentre: the times of {source.paths[0]} are barycentric already "
+                       f"(TIMEREF = {timeref!r})")
+    if not timeref and not (args.barycentre or args.barycentric):
+        raise CLIError("the event file does not say where its times were taken (no TIMEREF): "
+                       "give --barycentre (times at the observatory) or --barycentric (times "
+                       "at the solar-system barycentre, TDB)")
+    if args.barycentre and site is None:
+        site = site_from_header(source.paths[0]) if source.paths else None
+        others = {site_from_header(p) for p in source.paths[1:]}
+        if others and others != {site}:
+            raise CLIError("--barycentre: the runs' GEOLON/GEOLAT/ALTITUDE differ; give --site")
+    events = apply_selection_args(source.events, args)
+    try:
+        config = PulsarBuildConfig(name=args.name, ephemeris_card=card,
+                                   template_band=template_band, fit_band=fit_band,
+                                   barycentre=bool(args.barycentre), site=site,
+                                   ra_deg=args.ra, dec_deg=args.dec, spectrum=args.spectrum,
+                                   title=args.title, note=args.note)
+        result = build_pulsar_source(events, config, command=getattr(args, "argv", None),
+                                     paths=source.paths)
+    except SelectionError as exc:
+        raise selection_cli_error(exc, args) from None
+    except BuildError as exc:
+        raise _build_error(exc) from None
+    written = write_pulsar_build(result, args.out, args.events_out, overwrite=args.overwrite)
+    _check_card(written[0])
+    out = result.summary()
+    out["written"] = [str(w) for w in written]
+    out["seconds"] = time.perf_counter() - t0
+    if args.json:
+        print_json(out)
+        return 0
+    p = out["pulse"]
+    rows = [["name", out["name"]], ["distance", f"{_fmt(out['distance_kpc'])} kpc"],
+            ["events read", str(out["num_read"])],
+            ["phase window", f"[{_fmt(out['phase_window'][0])}, "
+                             f"{_fmt(out['phase_window'][1])})"],
+            ["pulse (template band)", f"phase {p['phase']:.5f} ± {_fmt(p['phase_error'], 2)}, "
+                                      f"σ {_fmt(p['sigma'])} ± {_fmt(p['sigma_error'], 2)}, "
+                                      f"{out['num_template_window']} events"],
+            ["fit events (window)", str(out["num_fit_window"])],
+            ["background (off-pulse)", f"fraction {_fmt(out['background_fraction'])} ± "
+                                       f"{_fmt(out['background_fraction_err'], 2)}"
+                                       + (f", index {_fmt(out['background_index'])}"
+                                          if out["background_index"] is not None else "")],
+            ["spectrum", f"index {_fmt(out['spectral_index'])} ± "
+                         f"{_fmt(out['spectral_index_err'], 2)}"],
+            ["e_ref", f"{_fmt(out['e_ref_tev'])} TeV (mean template-band energy)"]]
+    print(table(rows, ["", "value"]))
+    for note in out["notes"]:
+        print(f"note: {note}")
+    for path in out["written"]:
+        print(f"wrote {path}")
+    return 0
 
 
 def _no_action(args: argparse.Namespace) -> int:

@@ -130,16 +130,34 @@ def apply_field(model: SourceModel, card: SourceCard, name: str, value: Any) -> 
     return model._replace(background_spectra=tuple(spectra))
 
 
+#: The largest phase shift of a pulsar's highest-energy photons inside the default λ prior.
+PULSAR_MAX_PHASE_SHIFT = 0.5
+
+
+def _span(source: SourceCard, span: float) -> float:
+    """``span`` window lengths, or fewer at a pulsar (half a period at the top energy)."""
+    spec = getattr(source, "pulsar", None)
+    if spec is None:
+        return span
+    window_phase = float(source.t_max - source.t_min) * spec.frequency
+    return min(span, PULSAR_MAX_PHASE_SHIFT / window_phase)
+
+
 def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
                          cosmo: Cosmology = DEFAULT_COSMOLOGY, span: float = 4.0) -> Prior:
     """Default uniform λ prior, the frequentist scan range (from the cards only, not the data).
 
     Uniform on ±span × the lag that moves the highest-energy photons of the most constraining
-    source by one window length.
+    source by one window length. At a pulsar the lag of the highest-energy photons is capped
+    at half a period (:data:`PULSAR_MAX_PHASE_SHIFT`): beyond it the periodic pulse makes
+    the likelihood rugged (photons re-enter the pulse a period later, different periods at
+    different energies) and NUTS chains stick in its local modes (measured on a 3000-event
+    card with a full-period window and the 4-window rule: R̂ 1.83, the chains at λ ≈ −0.8e5
+    and −2.2e5 s/TeV, while the profile's 95 % interval is 360 s/TeV wide).
     """
     offset, basis = kappa_basis(jnp.asarray([s.redshift for s in sources]), card, cosmo)
     kappa = np.asarray(offset + basis @ jnp.asarray(card.defaults, dtype=jnp.float64))
-    widths = [span * mu_range(s, card.order) / abs(float(k))
+    widths = [_span(s, span) * mu_range(s, card.order) / abs(float(k))
               for s, k in zip(sources, kappa, strict=True) if float(k) != 0.0]
     if not widths:
         raise ValueError(f"κ_* = 0 for every source under {card.name}: give a λ prior")

@@ -68,6 +68,8 @@ __all__ = [
     "for_H0",
     "kappa_curvature",
     "kappa_slope",
+    "no_first_order_note",
+    "no_first_order_pulsars",
     "off_pulse_fraction",
     "periodic_template",
     "pulsar_delay",
@@ -195,6 +197,26 @@ def kappa_slope(card: Any, params: Any = None) -> float:
     card = as_card(card)
     coeffs = card.term_coefficients(params)
     return float(sum(c for c, t in zip(coeffs, card.terms, strict=True) if t.q == 0))
+
+
+def no_first_order_pulsars(card: Any, sources: Any, params: Any = None) -> tuple[str, ...]:
+    """Names of the pulsar cards among ``sources`` at which ``card`` has k₁ = 0 (exactly).
+
+    At such a source the card predicts no first-order lag: κ_*(z_eff) is only the O(z_eff²)
+    remainder of a cosmological formula at a Galactic distance, so no Λ limit is reported
+    from it (:func:`no_first_order_note`).
+    """
+    return tuple(s.name for s in sources
+                 if getattr(s, "pulsar", None) is not None and kappa_slope(card, params) == 0.0)
+
+
+def no_first_order_note(card_name: str, blind: Any, shown: str = "") -> str:
+    """The note of a result whose sources all have k₁ = 0 (no Λ limit is given)."""
+    return (f"no first-order constraint: k₁ = dκ_*/dz(0) = 0 for {card_name}, so it predicts "
+            f"no first-order lag from the pulsar(s) {', '.join(blind)}; κ_*(z_eff) is the "
+            "O(z_eff²) remainder of a cosmological formula at a Galactic distance "
+            "(H0-dependent, not a model of the Galaxy), so no Λ limit is given"
+            + (f" (the remainder would give {shown})" if shown else ""))
 
 
 def kappa_curvature(card: Any, params: Any = None, cosmo: Any = DEFAULT_COSMOLOGY) -> float:

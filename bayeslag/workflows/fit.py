@@ -30,6 +30,7 @@ from bayeslag.physics import DEFAULT_COSMOLOGY, Cosmology, check_kappa
 from bayeslag.priors import Prior, PriorConfig, PriorError, load_priors, parse_lambda_prior
 from bayeslag.report.dashboard import write_dashboard
 from bayeslag.sources import SourceCard
+from bayeslag.sources.pulsar import no_first_order_note, no_first_order_pulsars
 
 __all__ = ["cards_fingerprint", "data_fingerprint", "intrinsic_summary", "merge_priors",
            "prepare_data", "run_fit"]
@@ -138,6 +139,36 @@ def merge_priors(priors: PriorConfig, params: Mapping[str, float] | None) -> Pri
     return replace(priors, parameters=merged)
 
 
+def _mark_no_first_order(summary: dict[str, Any], card: DispersionCard,
+                         sources: Sequence[SourceCard],
+                         params: Mapping[str, float] | None) -> None:
+    """Pulsars at which the card has k₁ = 0 give no Λ limit (as in ``bayeslag limits``).
+
+    Only for a card whose parameters are all fixed (k₁ is then a number); the λ posterior is
+    kept, the Λ limits of a fit whose sources all have k₁ = 0 become None with the note, and
+    ``no_first_order_constraint`` lists those sources.
+    """
+    if any(name not in (params or {}) for name in card.parameters):
+        return
+    blind = no_first_order_pulsars(card, sources, dict(params or {}) or None)
+    if not blind or summary.get("lambda_mean") is None:
+        return
+    summary["no_first_order_constraint"] = list(blind)
+    notes = summary.setdefault("lambda_notes", [])
+    if len(blind) == len(sources):
+        shown = ", ".join(f"{side} {summary[key]:.3g} GeV"
+                          for side, key in (("subluminal", "Lambda_limit_subluminal_GeV"),
+                                            ("superluminal", "Lambda_limit_superluminal_GeV"))
+                          if summary.get(key) is not None)
+        notes.append(no_first_order_note(card.name, blind, shown))
+        for key in ("Lambda_limit_subluminal_GeV", "Lambda_limit_superluminal_GeV",
+                    "Lambda_limit_subluminal_EP", "Lambda_limit_superluminal_EP"):
+            summary[key] = None
+    else:
+        notes.append(f"the pulsar(s) {', '.join(blind)} add no first-order constraint on "
+                     f"{card.name} (k₁ = 0): the limits come from the other sources")
+
+
 def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
             model: DispersionCard | str | Path, *, prior_file: str | Path | None = None,
             lambda_prior: str | None = None, out_dir: str | Path, num_warmup: int = 1000,
@@ -241,6 +272,7 @@ def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
         if scan_notes:
             extra["profile_warnings"] = list(scan_notes)
         summary = summarize(tree, extra=extra)
+        _mark_no_first_order(summary, card, sources, params)
         summary["intrinsic"] = intrinsic_summary(lag_model, tree, interp_info)
         native = arviz_datatree(tree, lag_model, data, rng_key=seed,
                                 num_prior_draws=prior_draws)

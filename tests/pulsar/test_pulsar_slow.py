@@ -140,3 +140,31 @@ def test_combination_slope0_cards_share_the_pulsar_change(tmp_path):
     changes = [r["change"]["ln_B"]["median"] for r in rows]
     assert changes[0] == pytest.approx(changes[1], abs=1e-5)
     assert res["kappa_star"]["CInd"][str(card)] < 1e-10 < res["kappa_star"]["JP"][str(card)]
+
+
+def test_cli_fit_on_a_pulsar(tmp_path, capsys):
+    """`bayeslag fit` (NUTS) on a small pulsar card: JP (k₁ = 1) gives Λ limits whose λ
+    interval holds the simulated λ = 0 (seed 3; a 95 % interval misses it with probability
+    5 %, so the check is made on ±4 posterior sd: false-failure rate ~6e-5); CInd (k₁ = 0)
+    gives the λ posterior but no Λ limit, with the note, as `bayeslag limits` does."""
+    card = tmp_path / "psr.toml"
+    card.write_text(_CARD)
+    events = tmp_path / "psr.fits"
+    assert main(["simulate", "--source", str(card), "--model", "JP", "--lag", "0",
+                 "--seed", "3", "--out", str(events)]) == 0
+    common = ["--events", str(events), "--source", str(card), "--no-progress",
+              "--no-dashboard", "--num-warmup", "300", "--num-samples", "300",
+              "--num-chains", "2", "--accept-failed-diagnostics", "--seed", "1"]
+    assert main(["fit", "--model", "JP", "--out", str(tmp_path / "jp"), *common]) == 0
+    jp = json.loads((tmp_path / "jp" / "summary.json").read_text())
+    assert abs(jp["lambda_mean"]) < 4 * jp["lambda_sd"]
+    assert jp["Lambda_limit_subluminal_GeV"] > 0 and jp["Lambda_limit_superluminal_GeV"] > 0
+    assert "no_first_order_constraint" not in jp
+    capsys.readouterr()
+    assert main(["fit", "--model", "CInd", "--out", str(tmp_path / "cind"), *common]) == 0
+    cind = json.loads((tmp_path / "cind" / "summary.json").read_text())
+    assert cind["no_first_order_constraint"] == ["psr_wrap"]
+    assert cind["Lambda_limit_subluminal_GeV"] is None
+    assert cind["Lambda_limit_superluminal_EP"] is None
+    assert cind["lambda_notes"][-1].startswith("no first-order constraint: k₁ = dκ_*/dz(0) = 0")
+    assert "no first-order constraint on Lambda subluminal" in capsys.readouterr().out
