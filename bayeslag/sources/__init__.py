@@ -45,6 +45,7 @@ The package is laid out as
 """
 
 from bayeslag.sources.card import (
+    REPLACEABLE_TABLES,
     CardError,
     available,
     available_sources,
@@ -52,6 +53,7 @@ from bayeslag.sources.card import (
     load_file,
     load_source,
     load_source_file,
+    load_with_tables,
     source_model,
 )
 from bayeslag.sources.model import SourceCard, SourceModel
@@ -67,6 +69,7 @@ from bayeslag.sources.templates import (
 )
 
 __all__ = [
+    "REPLACEABLE_TABLES",
     "AsymmetricGaussianPulses",
     "CardError",
     "GaussianPulses",
@@ -86,5 +89,6 @@ __all__ = [
     "load_file",
     "load_source",
     "load_source_file",
+    "load_with_tables",
     "source_model",
 ]

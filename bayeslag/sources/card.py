@@ -54,6 +54,7 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +95,7 @@ __all__ = [
     "MAX_PULSES",
     "MIN_ACCEPTANCE",
     "REDSHIFT_RANGE",
+    "REPLACEABLE_TABLES",
     "TIME_MAX",
     "T_START_MIN",
     "WIDTH_RANGE",
@@ -104,6 +106,7 @@ __all__ = [
     "load_file",
     "load_source",
     "load_source_file",
+    "load_with_tables",
     "source_model",
 ]
 
@@ -486,6 +489,43 @@ def load_file(path: str | Path) -> SourceCard:
     if not path.is_file():
         raise FileNotFoundError(f"source card file not found: {path}")
     return _parse_source(path, read_toml(path))
+
+
+#: The tables of a card that :func:`load_with_tables` may replace.
+REPLACEABLE_TABLES = ("window", "signal", "backgrounds", "e_ref")
+
+
+def load_with_tables(name_or_path: str | Path, tables: Mapping[str, Any],
+                     where: str) -> SourceCard:
+    """A card (built-in name or path) with some of its tables replaced, then validated.
+
+    ``tables`` may hold ``window`` (its keys replace the card's, e.g. only ``e_max``),
+    ``signal`` (its ``template`` and ``spectrum`` sub-tables each replace the card's),
+    ``backgrounds`` (the whole list) and ``e_ref``; the result is parsed and validated as a
+    card file would be, and errors name ``where`` (e.g. ``candidates.toml: candidate[2]``)
+    and the key.
+
+    Raises
+    ------
+    KeyError
+        For an unknown card name.
+    CardError
+        For a key outside :data:`REPLACEABLE_TABLES` or a card the replacement makes invalid.
+    """
+    where_path = Path(where)
+    extra = sorted(set(tables) - set(REPLACEABLE_TABLES))
+    if extra:
+        raise CardError(where_path, extra[0], "only " + ", ".join(REPLACEABLE_TABLES)
+                        + " of a card can be replaced here")
+    data = dict(read_toml(Path(registry.resolve("sources", name_or_path))))
+    for key, value in tables.items():
+        if key in ("window", "signal"):
+            if not isinstance(value, Mapping):
+                raise CardError(where_path, key, f"expected a table, got {_short(value)}")
+            data[key] = {**dict(data.get(key) or {}), **dict(value)}
+        else:
+            data[key] = value
+    return _parse_source(where_path, data)
 
 
 @functools.cache

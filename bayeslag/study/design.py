@@ -76,7 +76,7 @@ from bayeslag.cards import DispersionCard, load
 from bayeslag.frequentist import lambda_grid, mu_range
 from bayeslag.likelihood import log_density_mu
 from bayeslag.physics import DEFAULT_COSMOLOGY, Z_MAX, Cosmology, kappa_star
-from bayeslag.sources import SourceCard, load_source
+from bayeslag.sources import REPLACEABLE_TABLES, SourceCard, load_source, load_with_tables
 from bayeslag.study.analysis import analysis_chunk
 from bayeslag.study.config import FINE_WINDOW, LAMBDA_GRID, LAMBDA_SPAN, MU_SPAN
 from bayeslag.study.grids import grid_chunk
@@ -134,22 +134,28 @@ class Candidate:
 
 
 def _candidate(where: str, row: Mapping[str, Any], folder: Path) -> Candidate:
-    known = {"name", "card", "redshift", "num_events"}
+    known = {"name", "card", "redshift", "num_events", *REPLACEABLE_TABLES}
     extra = sorted(set(row) - known)
     if extra:
         raise DesignError(f"{where}: unknown key(s) {', '.join(extra)}; a candidate has "
-                          "name, card, redshift, num_events")
+                          "name, card, redshift, num_events and, replacing the card's, "
+                          + ", ".join(REPLACEABLE_TABLES))
     for key in ("card", "redshift"):
         if key not in row or row[key] in ("", None):
             raise DesignError(f"{where}: missing {key!r}")
     base = str(row["card"])
     path = folder / base
+    tables = {k: row[k] for k in REPLACEABLE_TABLES if k in row}
     try:
-        card = load_source(path if path.is_file() else base)
+        ref = path if path.is_file() else base
+        card = load_with_tables(ref, tables, where) if tables else load_source(ref)
     except KeyError as exc:
         raise DesignError(f"{where}: card {base!r}: {exc.args[0]} (or give a path relative "
                           f"to {folder})") from None
     except (OSError, ValueError) as exc:
+        if tables and str(exc).startswith(where):  # the error names the candidate already
+            raise DesignError(f"{exc} (the candidate's tables replacing card {base!r}'s)"
+                              ) from None
         raise DesignError(f"{where}: card {base!r}: {exc}") from None
     try:
         z = float(row["redshift"])
@@ -176,6 +182,10 @@ def load_candidates(path: str | Path) -> list[Candidate]:
 
     Each candidate names a source card (built-in name, or a path relative to the file) and
     gives its ``redshift`` and, optionally, ``num_events`` (default the card's) and ``name``.
+    A TOML candidate may also give its own ``window``, ``signal`` (``template``,
+    ``spectrum``), ``backgrounds`` or ``e_ref``, replacing the card's
+    (:func:`bayeslag.sources.load_with_tables`): a candidate's template, spectrum and
+    background stated in the file itself.
 
     Raises
     ------

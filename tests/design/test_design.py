@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize, stats
 
+from bayeslag.sources import load_source
 from bayeslag.study import design
 
 # --------------------------------------------------------------------------------------------
@@ -144,6 +145,28 @@ def test_candidates_toml_and_csv(tmp_path):
                "cand.csv")
     (d,) = design.load_candidates(q)
     assert (d.card.redshift, d.card.num_events) == (0.5, 1491)  # the card's own events
+
+
+def test_candidate_states_its_own_template_spectrum_background(tmp_path):
+    """A candidate's own tables replace the card's (the rest kept), and are validated."""
+    base = load_source("grb090510_lat")
+    p = _write(tmp_path, '[[candidate]]\nname = "soft"\ncard = "grb090510_lat"\n'
+               'redshift = 2.0\nnum_events = 600\n'
+               '[candidate.window]\ne_max = 0.05\n'
+               '[candidate.signal.spectrum]\nkind = "power_law"\nindex = 2.2\n'
+               '[[candidate.backgrounds]]\nname = "flat"\nfraction = 0.3\n'
+               '[candidate.backgrounds.spectrum]\nkind = "power_law"\nindex = 2.5\n')
+    (c,) = design.load_candidates(p)
+    assert c.card.spectrum.index == 2.2 and c.card.e_max == 0.05
+    assert (c.card.t_min, c.card.t_max, c.card.e_min) == (base.t_min, base.t_max, base.e_min)
+    assert c.card.template == base.template  # not replaced
+    assert [(n, f, s.index) for n, f, s in c.card.backgrounds] == [("flat", 0.3, 2.5)]
+    assert base.spectrum.index == 1.6  # the built-in card itself is unchanged
+    bad = _write(tmp_path, '[[candidate]]\ncard = "grb090510_lat"\nredshift = 2.0\n'
+                 '[candidate.signal.spectrum]\nkind = "power_law"\nindex = "soft"\n', "b.toml")
+    with pytest.raises(design.DesignError) as err:
+        design.load_candidates(bad)
+    assert "candidate[0]" in str(err.value) and "index" in str(err.value)
 
 
 @pytest.mark.parametrize(("text", "message"), [
