@@ -522,18 +522,11 @@ def build_pulsar_source(events: EventList, config: PulsarBuildConfig, *,
 def write_pulsar_build(result: PulsarBuildResult, card_path: str | Path,
                        events_path: str | Path | None = None, *,
                        overwrite: bool = False) -> list[Path]:
-    """Write the card and (optionally) the folded events, each atomically (both checked first)."""
-    from bayeslag.building.cardio import write_card
-    from bayeslag.events import write_events
+    """Write the card and (optionally) the folded events, each atomically (both checked first).
 
-    paths = [Path(card_path)] + ([Path(events_path)] if events_path is not None else [])
-    if len(paths) == 2 and paths[0].resolve() == paths[1].resolve():
-        raise BuildError(f"the card and the events would both be written to {paths[0]}",
-                         field="events_out")
-    for p in paths:
-        if (p.exists() or p.is_symlink()) and not overwrite:
-            raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
-    written = [write_card(result.card, paths[0], overwrite=overwrite)]
-    if events_path is not None:
-        written.append(write_events(result.fit_events, paths[1], overwrite=overwrite))
-    return written
+    The same writer as :func:`bayeslag.building.pipeline.write_build` (it needs only the
+    result's ``card`` and ``fit_events``).
+    """
+    from bayeslag.building.pipeline import write_build
+
+    return write_build(result, card_path, events_path, overwrite=overwrite)  # type: ignore[arg-type]
