@@ -55,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--candidates", required=True, metavar="FILE",
                    help="candidates file: TOML [[candidate]] tables or CSV with columns "
                    "name,card,redshift,num_events (card: a built-in name or a path relative "
-                   "to the file)")
+                   "to the file); a TOML candidate may also give its own window, signal (template, "
+                   "spectrum), backgrounds or e_ref tables, replacing the card's")
     p.add_argument("--models", default=_PAPER, metavar="M1,M2,...",
                    help=f"λ-only cards of one order (default: {_PAPER})")
     p.add_argument("--lambda", dest="lam", type=finite_float, default=None, metavar="LAMBDA",
