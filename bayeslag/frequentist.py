@@ -478,15 +478,10 @@ def _limits_record(res: ProfileResult, card: DispersionCard, names: Sequence[str
         sup = float(scale_from_lambda(low, card.order, H0))
     else:
         notes.append("λ_lim,low ≥ 0: the interval excludes every superluminal λ")
-    if blind and len(blind) == len(names):  # every source a pulsar with k₁ = 0
-        shown = ", ".join(f"{side} {v:.3g} GeV" for side, v in (("subluminal", sub),
-                                                               ("superluminal", sup))
-                          if v is not None)
-        notes.append(no_first_order_note(card.name, blind, shown))
-        sub = sup = None
-    elif blind:
-        notes.append(f"the pulsar(s) {', '.join(blind)} add no first-order constraint on "
-                     f"{card.name} (k₁ = 0): the limits come from the other sources")
+    if blind:  # pulsars with k₁ = 0: no Λ limit when they are all the sources
+        notes.append(no_first_order_note(card.name, blind, len(names), sub, sup))
+        if len(blind) == len(names):
+            sub = sup = None
     if any(k < 0 for k in kappas):
         notes.append("κ_* < 0 for " + ", ".join(n for n, k in zip(names, kappas, strict=True)
                                                  if k < 0)

@@ -182,6 +182,7 @@ def interval_sigma(lam_min: float | None, low: float | None, high: float | None
 def _print_result(result: Any) -> None:
     """λ_min and the limits at the decimal place of σ's second digit; Λ in GeV and E_P."""
     from bayeslag.physics import PLANCK_ENERGY_GEV
+    from bayeslag.sources.pulsar import NO_FIRST_ORDER
 
     low, high = result.lambda_lim_low, result.lambda_lim_high
     sigma = interval_sigma(result.lambda_min, low, high)
@@ -194,7 +195,7 @@ def _print_result(result: Any) -> None:
              if sigma is not None else ""))
     print(f"  lambda_lim_low  = {lo}")
     print(f"  lambda_lim_high = {hi}")
-    blind = any(n.startswith("no first-order constraint") for n in result.notes)
+    blind = any(n.startswith(NO_FIRST_ORDER) for n in result.notes)
     for text, gev, side in ((hi, result.Lambda_limit_subluminal_GeV, "subluminal"),
                             (lo, result.Lambda_limit_superluminal_GeV, "superluminal")):
         if blind:  # a pulsar and a card with k₁ = 0 (see the note)

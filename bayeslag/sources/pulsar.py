@@ -56,6 +56,7 @@ __all__ = [
     "C_KM_S",
     "DISTANCE_RANGE_KPC",
     "KPC_MPC",
+    "NO_FIRST_ORDER",
     "NUM_IMAGES",
     "REFERENCE_H0",
     "SECONDS_PER_DAY",
@@ -206,14 +207,31 @@ def no_first_order_pulsars(card: Any, sources: Any, params: Any = None) -> tuple
     remainder of a cosmological formula at a Galactic distance, so no Λ limit is reported
     from it (:func:`no_first_order_note`).
     """
-    return tuple(s.name for s in sources
-                 if getattr(s, "pulsar", None) is not None and kappa_slope(card, params) == 0.0)
+    pulsars = tuple(s.name for s in sources if getattr(s, "pulsar", None) is not None)
+    return pulsars if pulsars and kappa_slope(card, params) == 0.0 else ()
 
 
-def no_first_order_note(card_name: str, blind: Any, shown: str = "") -> str:
-    """The note of a result whose sources all have k₁ = 0 (no Λ limit is given)."""
-    return (f"no first-order constraint: k₁ = dκ_*/dz(0) = 0 for {card_name}, so it predicts "
-            f"no first-order lag from the pulsar(s) {', '.join(blind)}; κ_*(z_eff) is the "
+#: How the note of a result without a first-order constraint begins (the CLI looks for it).
+NO_FIRST_ORDER = "no first-order constraint"
+
+
+def no_first_order_note(card_name: str, blind: Sequence[str], num_sources: int,
+                        sub: float | None = None, sup: float | None = None) -> str:
+    """The note of a result with pulsars at which the card has k₁ = 0.
+
+    When every one of the ``num_sources`` sources is such a pulsar (no Λ limit is given),
+    the note says why, with the limits ``sub``/``sup`` [GeV] the O(z_eff²) remainder would
+    give; otherwise it says that those pulsars add nothing to the limits.
+    """
+    names = ", ".join(blind)
+    if len(blind) < num_sources:
+        return (f"the pulsar(s) {names} add no first-order constraint on {card_name} "
+                "(k₁ = 0): the limits come from the other sources")
+    shown = ", ".join(f"{side} {v:.3g} GeV" for side, v in (("subluminal", sub),
+                                                           ("superluminal", sup))
+                      if v is not None)
+    return (f"{NO_FIRST_ORDER}: k₁ = dκ_*/dz(0) = 0 for {card_name}, so it predicts "
+            f"no first-order lag from the pulsar(s) {names}; κ_*(z_eff) is the "
             "O(z_eff²) remainder of a cosmological formula at a Galactic distance "
             "(H0-dependent, not a model of the Galaxy), so no Λ limit is given"
             + (f" (the remainder would give {shown})" if shown else ""))

@@ -154,19 +154,13 @@ def _mark_no_first_order(summary: dict[str, Any], card: DispersionCard,
     if not blind or summary.get("lambda_mean") is None:
         return
     summary["no_first_order_constraint"] = list(blind)
-    notes = summary.setdefault("lambda_notes", [])
+    summary.setdefault("lambda_notes", []).append(no_first_order_note(
+        card.name, blind, len(sources), summary.get("Lambda_limit_subluminal_GeV"),
+        summary.get("Lambda_limit_superluminal_GeV")))
     if len(blind) == len(sources):
-        shown = ", ".join(f"{side} {summary[key]:.3g} GeV"
-                          for side, key in (("subluminal", "Lambda_limit_subluminal_GeV"),
-                                            ("superluminal", "Lambda_limit_superluminal_GeV"))
-                          if summary.get(key) is not None)
-        notes.append(no_first_order_note(card.name, blind, shown))
         for key in ("Lambda_limit_subluminal_GeV", "Lambda_limit_superluminal_GeV",
                     "Lambda_limit_subluminal_EP", "Lambda_limit_superluminal_EP"):
             summary[key] = None
-    else:
-        notes.append(f"the pulsar(s) {', '.join(blind)} add no first-order constraint on "
-                     f"{card.name} (k₁ = 0): the limits come from the other sources")
 
 
 def run_fit(events_sources: Sequence[tuple[EventData, SourceCard]],
