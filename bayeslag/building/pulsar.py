@@ -44,6 +44,7 @@ times (spacecraft) cannot be barycentred here (that needs the spacecraft file: u
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shlex
 import sys
@@ -55,9 +56,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from bayeslag._internal.jsonio import git_revision
-from bayeslag.building.selection import MIN_FIT_EVENTS, MIN_TEMPLATE_EVENTS, BuildError
+from bayeslag.building.selection import (
+    MIN_FIT_EVENTS,
+    MIN_TEMPLATE_EVENTS,
+    BuildError,
+    template_band_edges,
+)
 from bayeslag.building.spectra import SPECTRUM_KINDS, SpectralFit, fit_spectrum
-from bayeslag.events import EventList, EventMeta
+from bayeslag.events import EventList
 from bayeslag.sources.card import CARD_NAME
 from bayeslag.sources.pulsar import (
     SECONDS_PER_DAY,
@@ -66,12 +72,23 @@ from bayeslag.sources.pulsar import (
     fit_pulse_profile,
     fold,
     off_pulse_fraction,
+    pulse_times,
 )
 from bayeslag.sources.spectra import PowerLaw
 
-__all__ = ["LTT_STEP_S", "TIMEREF_BARYCENTRIC", "TIMEREF_LOCAL", "PulsarBuildConfig",
-           "PulsarBuildResult", "build_pulsar_source", "light_travel_time_s",
-           "seconds_since_epoch", "site_from_header", "write_pulsar_build"]
+__all__ = [
+    "LTT_STEP_S",
+    "TIMEREF_BARYCENTRIC",
+    "TIMEREF_LOCAL",
+    "PulsarBuildConfig",
+    "PulsarBuildResult",
+    "build_pulsar_source",
+    "header_frame",
+    "light_travel_time_s",
+    "seconds_since_epoch",
+    "site_from_header",
+    "write_pulsar_build",
+]
 
 #: ``TIMEREF`` values (OGIP) of times already at the solar-system barycentre.
 TIMEREF_BARYCENTRIC = ("SOLARSYSTEM", "BARYCENTER", "BARYCENTRE", "BARYCENTRIC")
@@ -121,28 +138,38 @@ def light_travel_time_s(t: Any, coord: Any, step_s: float | None = None) -> np.n
     return f[0] * w[0] + f[1] * w[1] + f[2] * w[2] + f[3] * w[3]
 
 
-def site_from_header(path: str | Path) -> tuple[float, float, float] | None:
-    """The observatory's (longitude [deg], latitude [deg], height [m]) from a FITS header.
+def header_frame(path: str | Path) -> tuple[str, tuple[float, float, float] | None]:
+    """Where a file's times were taken: its ``TIMEREF`` (upper case, '' if none) and site.
 
-    GADF DL3 ``EVENTS`` headers carry ``GEOLON``/``GEOLAT``/``ALTITUDE``; ``None`` when the
-    file has no such keys (CSV files, FT1).
+    Reads the ``EVENTS`` header once. The site is the observatory's (longitude [deg],
+    latitude [deg], height [m]) from GADF DL3's ``GEOLON``/``GEOLAT``/``ALTITUDE``; ``None``
+    when the file has no such keys (CSV files, FT1).
     """
     from astropy.io import fits
 
     try:
         header = fits.getheader(path, "EVENTS")
     except (OSError, KeyError, IndexError):
-        return None
+        return "", None
+    timeref = str(header.get("TIMEREF", "")).strip().upper()
     if not all(k in header for k in ("GEOLON", "GEOLAT")):
-        return None
+        return timeref, None
     try:
         lon, lat = float(header["GEOLON"]), float(header["GEOLAT"])
         height = float(header.get("ALTITUDE", 0.0))
     except (TypeError, ValueError):
-        return None
+        return timeref, None
     if not (math.isfinite(lon) and math.isfinite(lat) and math.isfinite(height)):
-        return None
-    return lon, lat, height
+        return timeref, None
+    return timeref, (lon, lat, height)
+
+
+def site_from_header(path: str | Path) -> tuple[float, float, float] | None:
+    """The observatory's (longitude [deg], latitude [deg], height [m]) from a FITS header.
+
+    The site of :func:`header_frame`; ``None`` when the header has none.
+    """
+    return header_frame(path)[1]
 
 
 def _check_site(site: Sequence[float]) -> tuple[float, float, float]:
@@ -363,9 +390,7 @@ def build_pulsar_source(events: EventList, config: PulsarBuildConfig, *,
     spec = config.ephemeris_card.pulsar
     eph = spec.ephemeris
     epoch_mjd = float(eph.epoch) / SECONDS_PER_DAY
-    if events.mask is not None and not bool(np.all(events.mask)):  # drop simulator padding
-        m = np.asarray(events.mask)
-        events = EventList(time=events.time[m], energy=events.energy[m], meta=events.meta)
+    events = events.selected()  # drop simulator padding (mask), keeping every column
     dt, notes = seconds_since_epoch(events, epoch_mjd, barycentre=config.barycentre,
                                     site=config.site, ra_deg=config.ra_deg,
                                     dec_deg=config.dec_deg)
@@ -378,7 +403,9 @@ def build_pulsar_source(events: EventList, config: PulsarBuildConfig, *,
     energy = np.asarray(events.energy, dtype=np.float64)
     t_lo, t_hi = config.template_band
     e_lo, e_hi = config.fit_band
-    in_tmpl = (energy >= t_lo) & (energy <= t_hi)
+    # touching bands: a photon on the shared edge goes to the fit band only (as split_bands)
+    t_in_lo, t_in_hi = template_band_edges(config.template_band, config.fit_band)
+    in_tmpl = (energy >= t_in_lo) & (energy <= t_in_hi)
     in_fit = (energy >= e_lo) & (energy <= e_hi)
     win = _in(phi, lo, hi)
     tmpl_win = in_tmpl & win
@@ -503,15 +530,14 @@ def build_pulsar_source(events: EventList, config: PulsarBuildConfig, *,
                       "rule": "mean energy of the template-band photons in the window"},
             "notes": notes,
         })
-    tau = phi[fit_win] / nu
-    fit_meta = EventMeta(source=config.name, instrument=meta.instrument,
-                         ra_obj=meta.ra_obj, dec_obj=meta.dec_obj, origin=meta.origin,
-                         units_found=meta.units_found,
-                         notes=(*meta.notes,
-                                f"TIME = pulse time φ/ν [s] (folded with the ephemeris of "
-                                f"{config.ephemeris_card.name}, ν = {nu:.12g} Hz), not an "
-                                "absolute time", *notes))
-    fit_events = EventList(time=tau, energy=energy[fit_win], meta=fit_meta)
+    # the events' own metadata, less what made their times absolute (TIME is now φ/ν)
+    fit_meta = dataclasses.replace(
+        meta, source=config.name, mjdref=None, timesys="", timeref_s=0.0, obs_id=None,
+        notes=(*meta.notes, f"TIME = pulse time φ/ν [s] (folded with the ephemeris of "
+                            f"{config.ephemeris_card.name}, ν = {nu:.12g} Hz), not an "
+                            "absolute time", *notes))
+    fit_events = EventList(time=pulse_times(phi[fit_win], nu), energy=energy[fit_win],
+                           meta=fit_meta)
     return PulsarBuildResult(card=card, fit_events=fit_events, phases=phi, pulse=pulse,
                              background_fraction=float(bg_frac),
                              background_fraction_err=float(bg_err), spectrum=spectrum,

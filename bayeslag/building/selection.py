@@ -36,6 +36,7 @@ __all__ = [
     "expand_paths",
     "read_source_events",
     "split_bands",
+    "template_band_edges",
 ]
 
 #: Fewest template-band events a template is built from.
@@ -175,6 +176,21 @@ def check_bands(template_band: Any, fit_band: Any, keep_template_band: bool = Fa
     return tb, fb
 
 
+def template_band_edges(template_band: tuple[float, float], fit_band: tuple[float, float]
+                        ) -> tuple[float, float]:
+    """The template band's inclusive edges, given the fit band.
+
+    Where the bands touch, the shared edge belongs to the fit band: the template edge moves
+    in by one float64 ulp.
+    """
+    t_lo, t_hi = (float(x) for x in template_band)
+    if t_hi == fit_band[0]:
+        t_hi = float(np.nextafter(t_hi, 0.0))
+    if t_lo == fit_band[1]:
+        t_lo = float(np.nextafter(t_lo, math.inf))
+    return t_lo, t_hi
+
+
 def split_bands(events: EventList, template_band: tuple[float, float],
                 fit_band: tuple[float, float], *, min_template: int = MIN_TEMPLATE_EVENTS,
                 min_fit: int = MIN_FIT_EVENTS
@@ -194,12 +210,7 @@ def split_bands(events: EventList, template_band: tuple[float, float],
         and the energy range of the events).
     """
     fit, fit_rep = select_energy(events, *fit_band)
-    t_lo, t_hi = template_band
-    if t_hi == fit_band[0]:  # touching bands: the shared edge belongs to the fit band
-        t_hi = float(np.nextafter(t_hi, 0.0))
-    if t_lo == fit_band[1]:
-        t_lo = float(np.nextafter(t_lo, math.inf))
-    tmpl, tmpl_rep = select_energy(events, t_lo, t_hi)
+    tmpl, tmpl_rep = select_energy(events, *template_band_edges(template_band, fit_band))
     tmpl_rep = SelectionReport("template_band", tmpl_rep.criterion, tmpl_rep.num_before,
                                tmpl_rep.num_kept, tmpl_rep.num_dropped)
     fit_rep = SelectionReport("fit_band", fit_rep.criterion, fit_rep.num_before,

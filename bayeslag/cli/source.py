@@ -202,18 +202,6 @@ def _site(text: str | None) -> tuple[float, float, float] | None:
     return values  # type: ignore[return-value]
 
 
-def _timeref(paths: Any) -> str:
-    """The TIMEREF of the first FITS file's EVENTS header, upper case ('' if none)."""
-    from astropy.io import fits
-
-    for p in paths:
-        try:
-            return str(fits.getheader(p, "EVENTS").get("TIMEREF", "")).strip().upper()
-        except (OSError, KeyError, IndexError):
-            return ""
-    return ""
-
-
 def run_pulsar(args: argparse.Namespace) -> int:
     """``source build-pulsar``: fold, fit the pulse and background, write the card."""
     from bayeslag.building.pulsar import (
@@ -221,11 +209,11 @@ def run_pulsar(args: argparse.Namespace) -> int:
         TIMEREF_LOCAL,
         PulsarBuildConfig,
         build_pulsar_source,
-        site_from_header,
+        header_frame,
         write_pulsar_build,
     )
     from bayeslag.building.selection import BuildError, read_source_events
-    from bayeslag.events import EventListError, SelectionError
+    from bayeslag.events import EventListError
     from bayeslag.sources import load_source
 
     outputs = [args.out] + ([args.events_out] if args.events_out else [])
@@ -247,12 +235,22 @@ def run_pulsar(args: argparse.Namespace) -> int:
         raise _build_error(exc) from None
     except EventListError as exc:
         raise CLIError(cli_message(str(exc))) from None
-    timeref = _timeref(source.paths)
-    if timeref in TIMEREF_LOCAL and not args.barycentre:
+    frames = [header_frame(p) for p in source.paths]  # each run's header, read once
+    timerefs = sorted({t for t, _ in frames})
+    if len(timerefs) > 1:
+        raise CLIError(f"the runs' TIMEREF differ ({', '.join(map(repr, timerefs))}): "
+                       "give runs whose times share one reference")
+    timeref = timerefs[0] if timerefs else ""
+    overridden = None
+    if timeref in TIMEREF_LOCAL and not (args.barycentre or args.barycentric):
         raise CLIError(f"the times of {source.paths[0]} are not barycentric (TIMEREF = "
                        f"{timeref!r}): give --barycentre (a ground observatory) or barycentre "
                        "them first (Fermi-LAT: gtbary); folding local times smears the pulse "
-                       "by up to ±499 s")
+                       "by up to ±499 s; --barycentric if the header is wrong (bayeslag's own "
+                       "writer assumes 'LOCAL')")
+    if timeref in TIMEREF_LOCAL and args.barycentric:
+        overridden = (f"TIMEREF = {timeref!r} in the file, overridden by --barycentric: the "
+                      "times are taken as barycentric TDB")
     if timeref in TIMEREF_BARYCENTRIC and args.barycentre:
         raise CLIError(f"--barycentre: the times of {source.paths[0]} are barycentric already "
                        f"(TIMEREF = {timeref!r})")
@@ -261,10 +259,10 @@ def run_pulsar(args: argparse.Namespace) -> int:
                        "give --barycentre (times at the observatory) or --barycentric (times "
                        "at the solar-system barycentre, TDB)")
     if args.barycentre and site is None:
-        site = site_from_header(source.paths[0]) if source.paths else None
-        others = {site_from_header(p) for p in source.paths[1:]}
-        if others and others != {site}:
+        sites = {f for _, f in frames}
+        if len(sites) > 1:
             raise CLIError("--barycentre: the runs' GEOLON/GEOLAT/ALTITUDE differ; give --site")
+        site = frames[0][1]
     events = apply_selection_args(source.events, args)
     try:
         config = PulsarBuildConfig(name=args.name, ephemeris_card=card,
@@ -274,13 +272,13 @@ def run_pulsar(args: argparse.Namespace) -> int:
                                    title=args.title, note=args.note)
         result = build_pulsar_source(events, config, command=getattr(args, "argv", None),
                                      paths=source.paths)
-    except SelectionError as exc:
-        raise selection_cli_error(exc, args) from None
     except BuildError as exc:
         raise _build_error(exc) from None
     written = write_pulsar_build(result, args.out, args.events_out, overwrite=args.overwrite)
     _check_card(written[0])
     out = result.summary()
+    if overridden:
+        out["notes"] = [overridden, *out["notes"]]
     out["written"] = [str(w) for w in written]
     out["seconds"] = time.perf_counter() - t0
     if args.json:

@@ -318,3 +318,36 @@ def test_cli_refuses_unknown_timeref_without_a_flag(tmp_path, capsys):
                  "--ephemeris", "grb090510", "--name", "x", "--template-band", "0.1:0.4",
                  "--fit-band", "0.4:7", "--out", str(tmp_path / "d.toml")]) == 2
     assert "not a pulsar card" in capsys.readouterr().err
+
+
+def test_touching_bands_give_the_shared_edge_to_the_fit_band_only():
+    """Photons exactly on the shared edge of touching bands go to the fit band, as
+    ``split_bands`` does for flares: no photon is counted in both bands."""
+    rng = np.random.default_rng(2026)
+    phi, energy, _ = _sample(rng, n_sig=2000, n_bg=4000)
+    energy[:50] = 0.4
+    res = build_pulsar_source(_barycentric_list(_times_for_phases(phi, rng), energy),
+                              _config())
+    c = res.counts
+    assert c["num_template_band"] + c["num_fit_band"] == c["num_read"]
+    assert c["num_fit_band"] == int(np.count_nonzero(energy >= 0.4))
+
+
+def test_cli_barycentric_overrides_the_writers_assumed_local_timeref(tmp_path, capsys):
+    """bayeslag's own FITS writer assumes TIMEREF = 'LOCAL'; a list of barycentric times it
+    wrote is refused without a flag and folded with --barycentric, which the output notes."""
+    from bayeslag.cli.main import main
+    from bayeslag.events import write_events
+
+    rng = np.random.default_rng(3)
+    phi, energy, _ = _sample(rng, n_sig=200, n_bg=200)
+    path = write_events(_barycentric_list(_times_for_phases(phi, rng), energy),
+                        tmp_path / "bary.fits")
+    args = ["source", "build-pulsar", "--events", str(path), "--ephemeris", "crab_magic",
+            "--name", "x", "--template-band", "0.1:0.4", "--fit-band", "0.4:7",
+            "--out", str(tmp_path / "c.toml"), "--json"]
+    assert main(args) == 2
+    assert "TIMEREF = 'LOCAL'" in capsys.readouterr().err
+    assert main([*args, "--barycentric"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "overridden by --barycentric" in out["notes"][0]
