@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from bayeslag.cards import load
 from bayeslag.report.figures import save_figure
 
 __all__ = ["design_markdown", "design_scan_figure"]
@@ -63,9 +64,10 @@ def _fmt(x: float) -> str:
 def design_markdown(result: dict[str, Any], record: dict[str, Any]) -> str:
     """``report.md``: the tables of ``design.json`` and how they were made."""
     cfg = result["config"]
+    order = load(cfg["models"][0]).order  # the cards share one order (checked by design)
     lines = ["# Planning observations: `bayeslag design`", "",
              f"Command: `{record['command']}`  ", f"git revision: {record['git_revision']}  ",
-             f"Injected λ = {cfg['lambda']:.6g} s TeV^-1 under each true card; prior "
+             f"Injected λ = {cfg['lambda']:.6g} s TeV^-{order} under each true card; prior "
              f"{cfg['prior']}; observed: {', '.join(cfg['observed']) or '(none)'} "
              f"(boost {cfg['observed_boost']:g}); run time {result['wall_s']} s.", "",
              "Asimov: the expected (Asimov) −2 ln L curve of every source by quadrature over "

@@ -71,7 +71,7 @@ import numpy as np
 from scipy.special import log_ndtr
 
 from bayeslag._internal.config import require_x64
-from bayeslag._internal.toml import read_toml
+from bayeslag._internal.toml import CardError, read_toml
 from bayeslag.cards import DispersionCard, load
 from bayeslag.frequentist import lambda_grid, mu_range
 from bayeslag.likelihood import log_density_mu
@@ -153,7 +153,7 @@ def _candidate(where: str, row: Mapping[str, Any], folder: Path) -> Candidate:
         raise DesignError(f"{where}: card {base!r}: {exc.args[0]} (or give a path relative "
                           f"to {folder})") from None
     except (OSError, ValueError) as exc:
-        if tables and str(exc).startswith(where):  # the error names the candidate already
+        if isinstance(exc, CardError) and exc.path == where:  # it names the candidate
             raise DesignError(f"{exc} (the candidate's tables replacing card {base!r}'s)"
                               ) from None
         raise DesignError(f"{where}: card {base!r}: {exc}") from None
@@ -796,8 +796,9 @@ def redshift_sampling(template: SourceCard, models: Sequence[str | DispersionCar
     kap = _kappas(cards, [dataclasses.replace(template, redshift=float(z)) for z in z_grid],
                   cosmo)  # (M, G)
     if infos is None:
-        infos = np.asarray([fisher_information(template, lam * kap[i], cards[0].order).info
-                            for i in range(len(cards))])
+        infos = np.asarray([fisher_information(template, lam * kap[i], cards[0].order,
+                                               time_panels=512, check=False).info
+                            for i in range(len(cards))])  # what check=True returns, once
 
     def score(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smallest significance over pairs (C,) and its pair (C,) of samplings idx (C, K)."""

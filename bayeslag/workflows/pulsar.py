@@ -63,12 +63,11 @@ from bayeslag.sources.pulsar import (
     pulsar_delay,
     pulsar_kappa,
 )
+from bayeslag.study.config import PAPER_SOURCES
 
 __all__ = ["PAPER_SOURCES", "PUBLISHED_LIMITS_GEV", "combination", "crab_reproduction",
            "run_pulsar", "slope_table"]
 
-#: The paper's four sources.
-PAPER_SOURCES = ("mkn501_magic2005", "pks2155_hess2006", "grb190114c_magic", "grb090510_lat")
 #: MAGIC 2017 (ApJS 232, 9) 95 % CL limits [GeV] (systematics included), by order and side.
 PUBLISHED_LIMITS_GEV = {1: {"subluminal": 5.5e17, "superluminal": 4.5e17},
                         2: {"subluminal": 5.9e10, "superluminal": 5.3e10}}

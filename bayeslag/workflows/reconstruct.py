@@ -54,7 +54,6 @@ _MODELS_DIR = next(iter(builtin_dirs("reconstruct")),
 BBASIS_CARD = str(_MODELS_DIR / "Bbasis.toml")
 #: The synthetic sample: sixteen GRB-like sources over 0.03 ≤ z ≤ 4.
 SAMPLE_FILE = str(_MODELS_DIR / "synthetic_sample.toml")
-PAPER_SOURCES = ("mkn501_magic2005", "pks2155_hess2006", "grb190114c_magic", "grb090510_lat")
 DEFAULT_FAMILIES = ("DSR", "mixed", "Bbasis")
 #: ln B above which a card counts as preferred (Kass & Raftery 1995: "strong" from 3).
 LN_B_THRESHOLD = 3.0
@@ -196,6 +195,7 @@ def run_reconstruct(out_dir: str | Path, *, truths: Sequence[str] | None = None,
     from bayeslag.report.reconstruct import kappa_band_figure, reconstruct_markdown
     from bayeslag.simulate import simulate
     from bayeslag.sources import load_source
+    from bayeslag.study.config import PAPER_SOURCES
 
     require_x64()
     lam_inj = rc.LAMBDA_REF if lam_inj is None else float(lam_inj)
