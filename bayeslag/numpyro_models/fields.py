@@ -152,8 +152,8 @@ def default_lambda_prior(card: DispersionCard, sources: Sequence[SourceCard],
     at half a period (:data:`PULSAR_MAX_PHASE_SHIFT`): beyond it the periodic pulse makes
     the likelihood rugged (photons re-enter the pulse a period later, different periods at
     different energies) and NUTS chains stick in its local modes (measured on a 3000-event
-    card with a full-period window and the 4-window rule: R̂ 1.83, the chains at λ ≈ −0.8e5
-    and −2.2e5 s/TeV, while the profile's 95 % interval is 360 s/TeV wide).
+    card with a full-period window and the 4-window rule: R̂ 1.83, the pooled 68 %
+    interval [−2.19e5, −0.79e5] s/TeV, while the profile's 95 % interval is 360 s/TeV wide).
     """
     offset, basis = kappa_basis(jnp.asarray([s.redshift for s in sources]), card, cosmo)
     kappa = np.asarray(offset + basis @ jnp.asarray(card.defaults, dtype=jnp.float64))
