@@ -182,6 +182,22 @@ def mu_range(source: Any, order: int) -> float:
     return float(source.t_max - source.t_min) / abs(lever)
 
 
+def _sorted_small(x: jax.Array) -> jax.Array:
+    """``x`` (short, 1-D) in increasing order, the values of :func:`jnp.sort`, without a sort.
+
+    Each element's rank is counted from pairwise comparisons (ties by position) and the
+    elements are scattered to their ranks. XLA's CPU sort with its built-in comparator cannot
+    be serialised (jaxlib 0.12: "`LessThan` is not serializable"), which the command line's
+    stored executables need (:mod:`bayeslag._internal.exported`); for the ~20 panel edges of
+    :func:`signal_normalisation` the comparisons cost less than a call of the sort.
+    """
+    idx = jnp.arange(x.shape[0])
+    before = (x[None, :] < x[:, None]) | ((x[None, :] == x[:, None])
+                                         & (idx[None, :] < idx[:, None]))
+    rank = jnp.sum(before, axis=1)
+    return jnp.zeros_like(x).at[rank].set(x)
+
+
 def signal_normalisation(mu: jax.Array, source: SourceModel, order: int,
                          nodes_per_panel: int = _NODES_PER_PANEL) -> jax.Array:
     """N_s(μ) = ∫∫_window Γ_s(E) C(t − Δt(E)) dt dE with μ = λ κ_*(z) [s TeV^-I].
@@ -207,7 +223,7 @@ def signal_normalisation(mu: jax.Array, source: SourceModel, order: int,
     v_feat = jnp.where(ok, jnp.log(jnp.where(ok, rhs, 1.0)) / order, v_min)
     v_feat = jnp.clip(v_feat, v_min, v_max)
     base = v_min + (v_max - v_min) * jnp.linspace(0.0, 1.0, _BASE_PANELS + 1)
-    points = jnp.sort(jnp.concatenate([base, v_feat]))
+    points = _sorted_small(jnp.concatenate([base, v_feat]))
     lo, hi = points[:-1], points[1:]
     x, w = _gl(nodes_per_panel)
     half = 0.5 * (hi - lo)[:, None]

@@ -9,9 +9,9 @@ Where: ``$BAYESLAG_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/bayeslag/jax`` (de
 Size: at most :data:`MAX_BYTES`, least recently used entries evicted. Concurrent processes
 share it safely: with a size limit JAX takes a file lock (the ``filelock`` package) around every
 read and write, so no process reads an entry another one is still writing. The limit search's
-traced program is kept too, in the subfolder :data:`EXPORT_SUBFOLDER`
-(:mod:`bayeslag._internal.exported`), so that a second process skips its tracing as well
-(``BAYESLAG_NO_EXPORT=1`` keeps the compilation cache and leaves this one out).
+whole executable is kept too, in the subfolder :data:`EXPORT_SUBFOLDER`
+(:mod:`bayeslag._internal.exported`), so that a second process skips its tracing and lowering
+as well (``BAYESLAG_NO_EXPORT=1`` keeps the compilation cache and leaves this one out).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ __all__ = ["EXPORT_SUBFOLDER", "MAX_BYTES", "MIN_COMPILE_SECONDS", "cache_dir",
 
 #: Upper bound of the cache folder's size [bytes] (JAX evicts the least recently used entries).
 MAX_BYTES = 2 * 1024 ** 3
-#: Subfolder of the cache folder with the exported (traced and lowered) programs
+#: Subfolder of the cache folder with the stored executables
 #: (:mod:`bayeslag._internal.exported`); JAX's own entries sit beside it.
 EXPORT_SUBFOLDER = "bayeslag-exported"
 #: Programs that compile faster than this [s] are not written (their reading costs as much).
@@ -71,7 +71,7 @@ def enable_compilation_cache(path: str | os.PathLike[str] | None = None) -> Path
     jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    # the traced limit search beside it (jax.export), so a second process skips tracing too
+    # the limit search's executable beside it, so a second process skips tracing it too
     from bayeslag._internal.exported import enable_export_store
 
     if os.environ.get("BAYESLAG_NO_EXPORT", "").strip() in ("", "0"):

@@ -1,23 +1,32 @@
-"""Traced programs kept on disk (``jax.export``), so that a second command skips tracing.
+"""Compiled programs kept on disk, so that a second command neither traces nor lowers them.
 
 JAX's persistent compilation cache (:mod:`bayeslag._internal.cache`) keeps the compiled
 executables, but every process still traces and lowers a function before it can look the
-executable up: for the limit search of ``bayeslag limits`` that is ~0.3–0.5 s of a ~1.5 s
-command. :func:`exported_jit` wraps a function so that, where a store is enabled (the command
-line enables it beside the compilation cache; see :func:`enable_export_store`), the lowered
-program is serialised with :func:`jax.export.export` the first time and read back by later
-processes, which then only compile (a persistent-cache hit) and run it.
+executable up, and a program read back as ``jax.export`` StableHLO is lowered into a wrapper
+again (for the limit search of ``bayeslag limits``: ~0.2 s of MLIR work and a LAPACK set-up
+that imports SciPy's BLAS, before the cache read). :func:`exported_jit` wraps a function so
+that, where a store is enabled (the command line enables it beside the compilation cache; see
+:func:`enable_export_store`), the compiled executable is serialised
+(``jax.experimental.serialize_executable``) the first time and loaded back by later processes,
+which then only run it.
 
 Key of a stored program (any change gives a new entry, never a stale program): the function's
 name, its static arguments (``repr``), the tree structure of the array arguments (with the
 static data of every node: template kinds, component counts), every leaf's shape and dtype,
-the JAX and jaxlib versions, the backend, the x64 flag, and a fingerprint of bayeslag's own
-source files (their contents). Without a store (the library used in-process) the wrapper is
-plain :func:`jax.jit`.
+the JAX and jaxlib versions, the backend and its platform version, the x64 flag, the host CPU
+(model and instruction-set flags: XLA's CPU code is built for the machine that compiled it,
+so a cache folder shared between machines never hands one another's code), and a fingerprint
+of bayeslag's own source files (their contents). Without a store (the library used
+in-process) the wrapper is plain :func:`jax.jit`.
+
+An entry is a pickle (what ``serialize_executable`` writes), so, as with JAX's own cache, the
+folder must be the user's own: it is created private (mode 0700) and entries are not read
+from a folder that others may write to.
 
 Safe with concurrent processes: entries are written to a temporary file and renamed into
-place; an unreadable or corrupt entry is removed and the program exported again. The folder
-keeps at most :data:`MAX_ENTRIES` programs (the least recently used are removed).
+place; an unreadable, corrupt or foreign entry is removed and the program compiled and stored
+again. The folder keeps at most :data:`MAX_ENTRIES` programs (the least recently used are
+removed). A program the backend cannot serialise runs without being stored.
 """
 
 from __future__ import annotations
@@ -25,30 +34,43 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import pickle
+import stat
 import tempfile
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 
-__all__ = ["MAX_ENTRIES", "disable_export_store", "enable_export_store", "export_store",
-           "exported_jit", "source_fingerprint"]
+__all__ = ["MAX_ENTRIES", "SUFFIX", "disable_export_store", "enable_export_store",
+           "export_store", "exported_jit", "host_fingerprint", "source_fingerprint"]
 
-#: Most programs kept in the store (each 0.1–1 MB); older ones are removed first.
+#: Most programs kept in the store (each 0.1–1 MB compressed); older ones are removed first.
 MAX_ENTRIES = 64
+#: File name ending of a stored program.
+SUFFIX = ".jaxexe"
+#: Format of an entry: zlib-compressed pickle of (FORMAT, serialized executable, in_tree,
+#: out_tree); another value is a foreign entry, compiled again.
+FORMAT = "bayeslag-executable-1"
 
 _STORE: list[Path | None] = [None]
 
 
 def enable_export_store(folder: str | os.PathLike[str]) -> Path | None:
-    """Keep exported programs in ``folder`` (created); None if it cannot be written."""
+    """Keep compiled programs in ``folder`` (created private); None if it cannot be used.
+
+    Not used (None) when the folder cannot be created or written, or when others may write to
+    it (group- or world-writable): its entries are loaded as pickles.
+    """
     folder = Path(folder)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        mode = folder.stat().st_mode
     except OSError:
         return None
-    if not os.access(folder, os.W_OK | os.X_OK):
+    if not os.access(folder, os.W_OK | os.X_OK) or mode & (stat.S_IWGRP | stat.S_IWOTH):
         return None
     _STORE[0] = folder
     return folder
@@ -77,14 +99,37 @@ def source_fingerprint() -> str:
     return h.hexdigest()
 
 
+@functools.cache
+def host_fingerprint() -> str:
+    """The host CPU as XLA's code generation sees it: model and instruction-set flags.
+
+    From ``/proc/cpuinfo`` (its ``model name`` and ``flags`` lines) where there is one, else
+    :func:`platform.processor` and :func:`platform.machine`.
+    """
+    import platform
+
+    lines: set[str] = set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                name = line.split(":", 1)[0].strip()
+                if name in ("model name", "flags", "Features", "CPU part"):
+                    lines.add(line.strip())
+    except OSError:
+        pass
+    lines.add(f"{platform.machine()} {platform.processor()}")
+    return hashlib.sha256("\n".join(sorted(lines)).encode()).hexdigest()
+
+
 def _key(name: str, static: tuple[Any, ...], treedef: Any, leaves: Sequence[Any]) -> str:
     import jaxlib
 
     h = hashlib.sha256()
-    parts = [name, repr(static), str(treedef),
+    parts = [FORMAT, name, repr(static), str(treedef),
              repr([(tuple(np_shape(x)), str(np_dtype(x))) for x in leaves]),
              jax.__version__, jaxlib.__version__, jax.default_backend(),
-             str(bool(jax.config.jax_enable_x64)), source_fingerprint()]
+             jax.devices()[0].client.platform_version,
+             str(bool(jax.config.jax_enable_x64)), host_fingerprint(), source_fingerprint()]
     for p in parts:
         h.update(p.encode())
         h.update(b"\0")
@@ -102,7 +147,7 @@ def np_dtype(x: Any) -> Any:
 
 
 def _evict(folder: Path) -> None:
-    entries = sorted(folder.glob("*.jaxexport"), key=lambda p: p.stat().st_mtime)
+    entries = sorted(folder.glob(f"*{SUFFIX}"), key=lambda p: p.stat().st_mtime)
     for p in entries[:max(0, len(entries) - MAX_ENTRIES)]:
         with _suppress():
             p.unlink()
@@ -116,42 +161,79 @@ class _suppress:
         return exc[0] is not None and issubclass(exc[0], OSError)
 
 
-def _load_or_export(folder: Path, key: str, flat_fn: Callable, leaves: Sequence[Any]) -> Any:
-    from jax import export
+def _load(path: Path) -> Any | None:
+    """The stored program at ``path``, or None (absent; a corrupt or foreign entry is removed)."""
+    from jax.experimental import serialize_executable
 
-    path = folder / f"{key}.jaxexport"
-    if path.is_file():
-        try:
-            exp = export.deserialize(bytearray(path.read_bytes()))
-            with _suppress():
-                os.utime(path)  # least recently used order
-            return exp
-        except Exception:  # a truncated or foreign file: export again
-            with _suppress():
-                path.unlink()
-    specs = [jax.ShapeDtypeStruct(np_shape(x), np_dtype(x)) for x in leaves]
-    exp = export.export(jax.jit(flat_fn))(*specs)
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".part")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(exp.serialize())
-        os.replace(tmp, path)
-        _evict(folder)
-    except OSError:  # a full or read-only disk: run without storing
+        blob = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        fmt, serialized, in_tree, out_tree = pickle.loads(zlib.decompress(blob))
+        if fmt != FORMAT:
+            raise ValueError(f"foreign entry {fmt!r}")
+        compiled = serialize_executable.deserialize_and_load(serialized, in_tree, out_tree)
+    except Exception:  # a truncated, corrupt or foreign file: compile again
         with _suppress():
-            os.unlink(tmp)
-    return exp
+            path.unlink()
+        return None
+    with _suppress():
+        os.utime(path)  # least recently used order
+    return compiled
+
+
+def _same_outputs(a: Any, b: Any) -> bool:
+    import numpy as np
+
+    la, ta = jax.tree_util.tree_flatten(a)
+    lb, tb = jax.tree_util.tree_flatten(b)
+    return ta == tb and all(
+        np.asarray(u).dtype == np.asarray(v).dtype
+        and np.array_equal(np.asarray(u), np.asarray(v), equal_nan=True)
+        for u, v in zip(la, lb, strict=True))
+
+
+def _store(path: Path, compiled: Any, leaves: Sequence[Any], out: Any) -> None:
+    """Write ``compiled`` to ``path`` if, read back, it gives ``out`` on ``leaves`` bit for bit.
+
+    The check is needed: an executable that JAX itself read from its persistent cache
+    serialises into one that fails when run (jaxlib 0.12: "Function ... not found"), and
+    some programs do not serialise at all. Either way nothing is stored and later processes
+    take JAX's path (tracing, then its cache).
+    """
+    from jax.experimental import serialize_executable
+
+    try:
+        serialized, in_tree, out_tree = serialize_executable.serialize(compiled)
+        again = serialize_executable.deserialize_and_load(serialized, in_tree, out_tree)
+        if not _same_outputs(again(*leaves), out):
+            return
+        blob = zlib.compress(pickle.dumps((FORMAT, serialized, in_tree, out_tree),
+                                          protocol=pickle.HIGHEST_PROTOCOL), 1)
+    except Exception:  # a program the backend cannot serialise: run it unstored
+        return
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".part")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+        os.replace(tmp, path)
+        _evict(path.parent)
+    except OSError:  # a full or read-only disk: run without storing
+        if tmp is not None:
+            with _suppress():
+                os.unlink(tmp)
 
 
 def exported_jit(fn: Callable, static_argnums: tuple[int, ...] = ()) -> Callable:
-    """:func:`jax.jit` of ``fn``, read from / written to the export store when one is enabled.
+    """:func:`jax.jit` of ``fn``, loaded from / stored in the store when one is enabled.
 
-    ``fn``'s outputs must be a pytree of arrays whose structure is registered for
-    serialisation (tuples, lists, dicts, and the named tuples registered with
-    :func:`jax.export.register_namedtuple_serialization`).
+    ``fn``'s outputs must be a pytree of arrays whose tree structure pickles (tuples, lists,
+    dicts, and named tuples defined at module level).
     """
     jitted = jax.jit(fn, static_argnums=static_argnums)
-    memo: dict[str, Any] = {}
+    memo: dict[Any, Any] = {}
     name = f"{fn.__module__}.{fn.__qualname__}"
 
     @functools.wraps(fn)
@@ -165,19 +247,34 @@ def exported_jit(fn: Callable, static_argnums: tuple[int, ...] = ()) -> Callable
         # in-process lookup on what the key is made of; the file's hash only on a miss
         local = (repr(static), treedef,
                  tuple((np_shape(x), str(np_dtype(x))) for x in leaves))
-        exp = memo.get(local)
-        if exp is None:
-            key = _key(name, static, treedef, leaves)
+        compiled = memo.get(local)
+        if compiled is not None:
+            return compiled(*leaves)
+        key = _key(name, static, treedef, leaves)
+        path = folder / f"{key}{SUFFIX}"
+        compiled = _load(path) if path.is_file() else None
+        if compiled is not None:
+            try:
+                out = compiled(*leaves)
+            except jax.errors.JaxRuntimeError:  # an entry that loads but cannot run
+                with _suppress():
+                    path.unlink()
+            else:
+                memo[local] = compiled
+                return out
 
-            def flat_fn(*flat: Any) -> Any:
-                dyn = iter(jax.tree_util.tree_unflatten(treedef, flat))
-                full = [args[i] if i in static_argnums else next(dyn)
-                        for i in range(len(args))]
-                return fn(*full)
+        def flat_fn(*flat: Any) -> Any:
+            dyn = iter(jax.tree_util.tree_unflatten(treedef, flat))
+            full = [args[i] if i in static_argnums else next(dyn) for i in range(len(args))]
+            return fn(*full)
 
-            flat_fn.__name__ = fn.__name__  # the compiled program keeps the function's name
-            exp = memo[local] = _load_or_export(folder, key, flat_fn, leaves)
-        return exp.call(*leaves)
+        # a program name of its own: JAX's persistent cache has no entry of it unless this
+        # very program was stored before (an executable read from there does not store)
+        flat_fn.__name__ = f"{fn.__name__}_{key[:12]}"
+        compiled = memo[local] = jax.jit(flat_fn).lower(*leaves).compile()
+        out = compiled(*leaves)
+        _store(path, compiled, leaves, out)
+        return out
 
     call.jitted = jitted  # type: ignore[attr-defined]
     call._cache_size = jitted._cache_size  # type: ignore[attr-defined]

@@ -27,10 +27,6 @@ class ProfileResult(NamedTuple):
     at_edge: jax.Array  # True if the minimum sits on the edge of the scanned range
 
 
-# a stored exported program (bayeslag/_internal/exported.py) may return it
-jax.export.register_namedtuple_serialization(ProfileResult,
-                                             serialized_name="bayeslag.ProfileResult")
-
 def _d1_d2(f: Callable[[jax.Array], jax.Array], x: jax.Array):
     """f, f', f'' at x by forward mode (one input: cheaper than reverse mode over many events)."""
     one = jnp.ones_like(x)

@@ -1,7 +1,5 @@
 """``python -m bayeslag.cli``."""
 
-import sys
+from bayeslag.cli.main import console_main
 
-from bayeslag.cli.main import main
-
-sys.exit(main())
+console_main()

@@ -149,6 +149,43 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
 
 
+def console_main() -> NoReturn:
+    """The ``bayeslag`` console command: :func:`main` on ``sys.argv[1:]``, then exit.
+
+    The process ends with :func:`exit_process`, which skips the interpreter's teardown.
+    """
+    exit_process(main())
+
+
+def exit_process(status: int) -> NoReturn:
+    """End the process with ``status`` without Python's teardown of modules and XLA objects.
+
+    After a command that ran JAX, CPython's finalisation (freeing every module, the XLA
+    client and its compiled programs) takes ~0.5 s on a 2-core machine, paid after the last
+    output is written (``benchmarks/bench_cli.py``). The memory goes back to the system
+    anyway, so where nothing is pending this runs the ``atexit`` handlers (JAX's and
+    logging's included), flushes stdout and stderr and calls :func:`os._exit`. It falls back
+    to :func:`sys.exit` (the full teardown) while another non-daemon thread is alive, when a
+    flush fails (a closed pipe: Python's own report of it is kept) or where
+    ``BAYESLAG_FULL_EXIT=1``.
+    """
+    import atexit
+    import threading
+
+    if (os.environ.get("BAYESLAG_FULL_EXIT", "").strip() not in ("", "0")
+            or any(t is not threading.main_thread() and t.is_alive() and not t.daemon
+                   for t in threading.enumerate())):
+        sys.exit(status)
+    atexit._run_exitfuncs()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        sys.exit(status)
+    os._exit(status)
+
+
 class _SwallowedInterrupt:
     """Records a Ctrl-C that Python could only report as "Exception ignored".
 

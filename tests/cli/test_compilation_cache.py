@@ -71,15 +71,15 @@ def test_second_command_reuses_the_cache(tmp_path):
     first = subprocess.run(limits, env=env, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr
     entries = sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache"))
-    assert entries  # XLA executables (the profile's is jit_call_exported-…: exported.py)
-    # the serialised program of the profile in μ (bayeslag/_internal/exported.py)
+    assert entries  # XLA executables of the small programs around the profile search
+    # the stored executable of the profile in μ (bayeslag/_internal/exported.py)
     def stored() -> dict[str, tuple[int, bytes]]:  # loading touches the time, not the file
         return {p.name: (p.stat().st_ino, p.read_bytes())
-                for p in (cache / "bayeslag-exported").glob("*.jaxexport")}
+                for p in (cache / "bayeslag-exported").glob("*.jaxexe")}
 
     exported = stored()
     assert exported
     second = subprocess.run(limits, env=env, capture_output=True, text=True, timeout=300)
     assert second.returncode == 0 and second.stdout == first.stdout
     assert sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache")) == entries
-    assert stored() == exported  # read, not exported again
+    assert stored() == exported  # read, not compiled and stored again

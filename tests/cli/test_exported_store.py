@@ -1,8 +1,8 @@
-"""The store of exported (traced) programs that lets a second command skip tracing.
+"""The store of compiled programs that lets a second command skip tracing and compiling.
 
 The store is process-wide; each test enables it in its own folder and disables it after.
-A "second process" is imitated by a fresh wrapper (no in-memory program), which must read the
-stored file instead of tracing: ``jax.export.export`` is made to fail to prove it.
+A "second process" is imitated by a fresh wrapper (no in-memory program), which must load the
+stored file instead of tracing: the traced function counts its calls to prove it.
 """
 
 from __future__ import annotations
@@ -15,8 +15,11 @@ import pytest
 from bayeslag._internal import exported as ex
 from bayeslag._internal.rootfind import ProfileResult
 
+TRACES: list[int] = []
+
 
 def _fn(x, n, y):
+    TRACES.append(n)  # runs only when JAX traces it
     s = jnp.sum(x ** n) + y["b"]
     return ProfileResult(x_min=s, f_min=2 * s, x_low=s - 1, x_high=s + 1,
                          curvature=jnp.asarray(float(n)), at_edge=s > 0), x * y["a"]
@@ -46,19 +49,16 @@ def test_without_a_store_it_is_jit():
     _same(f(*_args()), jax.jit(_fn, static_argnums=(1,))(*_args()))
 
 
-def test_second_process_reads_the_stored_program(store, monkeypatch):
+def test_second_process_reads_the_stored_program(store):
     first = ex.exported_jit(_fn, static_argnums=(1,))
     want = jax.jit(_fn, static_argnums=(1,))(*_args())
     _same(first(*_args()), want)  # the named tuple comes back as itself
-    files = list(store.glob("*.jaxexport"))
+    files = list(store.glob(f"*{ex.SUFFIX}"))
     assert len(files) == 1
-
-    def no_export(*a, **k):
-        raise AssertionError("traced again although the program is stored")
-
-    monkeypatch.setattr(jax.export, "export", no_export)
+    TRACES.clear()
     second = ex.exported_jit(_fn, static_argnums=(1,))
     _same(second(*_args()), want)
+    assert TRACES == []  # loaded, not traced again
     # other values of the same shapes: the same program, other numbers
     x, n, y = _args()
     _same(second(x + 1.0, n, y), jax.jit(_fn, static_argnums=(1,))(x + 1.0, n, y))
@@ -71,14 +71,14 @@ def test_new_shapes_static_values_and_structures_get_their_own_entries(store):
     x, _, y = _args(5)
     f(x, 2, y)                         # another static argument
     out = f(x, 4, {"a": jnp.asarray(2.0), "b": jnp.asarray(0.5, dtype=jnp.float32)})  # dtype
-    assert len(list(store.glob("*.jaxexport"))) == 4
+    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 4
     _same(out, jax.jit(_fn, static_argnums=(1,))(
         x, 4, {"a": jnp.asarray(2.0), "b": jnp.asarray(0.5, dtype=jnp.float32)}))
 
 
-def test_a_corrupt_entry_is_exported_again(store):
+def test_a_corrupt_entry_is_compiled_again(store):
     ex.exported_jit(_fn, static_argnums=(1,))(*_args())
-    (path,) = store.glob("*.jaxexport")
+    (path,) = store.glob(f"*{ex.SUFFIX}")
     path.write_bytes(b"not a program")
     fresh = ex.exported_jit(_fn, static_argnums=(1,))
     _same(fresh(*_args()), jax.jit(_fn, static_argnums=(1,))(*_args()))
@@ -91,7 +91,7 @@ def test_the_store_keeps_at_most_max_entries(store, monkeypatch):
     f = ex.exported_jit(_fn, static_argnums=(1,))
     for size in (3, 4, 5, 6):
         f(*_args(size))
-    assert len(list(store.glob("*.jaxexport"))) == 2
+    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
 
 
 def test_the_key_holds_the_source_fingerprint(store, monkeypatch):
@@ -100,7 +100,67 @@ def test_the_key_holds_the_source_fingerprint(store, monkeypatch):
     f(*_args())
     monkeypatch.setattr(ex, "source_fingerprint", lambda: "another checkout")
     ex.exported_jit(_fn, static_argnums=(1,))(*_args())
-    assert len(list(store.glob("*.jaxexport"))) == 2
+    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
+
+
+def test_an_entry_that_does_not_reproduce_is_not_stored(store, monkeypatch):
+    """An executable whose read-back copy gives other numbers (JAX's own cache hands out
+    such ones) is used in this process but never written."""
+    from jax.experimental import serialize_executable
+
+    real = serialize_executable.deserialize_and_load
+
+    def other_numbers(*a, **k):
+        again = real(*a, **k)
+        return lambda *leaves: jax.tree_util.tree_map(lambda v: v + 1, again(*leaves))
+
+    monkeypatch.setattr(serialize_executable, "deserialize_and_load", other_numbers)
+    f = ex.exported_jit(_fn, static_argnums=(1,))
+    _same(f(*_args()), jax.jit(_fn, static_argnums=(1,))(*_args()))
+    assert not list(store.glob(f"*{ex.SUFFIX}"))
+    assert not list(store.glob(".tmp-*"))
+
+
+def test_an_entry_that_loads_but_fails_to_run_is_replaced(store, monkeypatch):
+    from jax.experimental import serialize_executable
+
+    ex.exported_jit(_fn, static_argnums=(1,))(*_args())
+    (path,) = store.glob(f"*{ex.SUFFIX}")
+    real = serialize_executable.deserialize_and_load
+    calls = []
+
+    def broken_once(*a, **k):
+        calls.append(1)
+        if len(calls) > 1:  # the round-trip check of the new entry: the real one
+            return real(*a, **k)
+
+        def run(*leaves):
+            raise jax.errors.JaxRuntimeError("NOT_FOUND: Function fusion not found")
+        return run
+
+    monkeypatch.setattr(serialize_executable, "deserialize_and_load", broken_once)
+    TRACES.clear()
+    fresh = ex.exported_jit(_fn, static_argnums=(1,))
+    _same(fresh(*_args()), jax.jit(_fn, static_argnums=(1,))(*_args()))
+    assert TRACES  # compiled again
+    assert path.is_file() and len(calls) == 2  # and stored again
+
+
+def test_a_folder_others_may_write_is_not_used(tmp_path):
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    folder.chmod(0o777)
+    assert ex.enable_export_store(folder) is None
+    assert ex.export_store() is None
+
+
+def test_the_key_holds_the_host_cpu(store, monkeypatch):
+    """A cache folder shared by two machines never hands one the other's machine code."""
+    f = ex.exported_jit(_fn, static_argnums=(1,))
+    f(*_args())
+    monkeypatch.setattr(ex, "host_fingerprint", lambda: "another CPU")
+    ex.exported_jit(_fn, static_argnums=(1,))(*_args())
+    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
 
 
 def test_an_unwritable_folder_leaves_the_store_off(tmp_path):
@@ -111,7 +171,7 @@ def test_an_unwritable_folder_leaves_the_store_off(tmp_path):
 
 @pytest.mark.slow  # two compilations of the profile search (~30-60 s): run by .ci/run
 def test_limits_through_the_store_equal_limits_without_it(tmp_path):
-    """The exported limit search gives the numbers of the plain one, bit for bit."""
+    """The stored limit search gives the numbers of the plain one, bit for bit."""
     from bayeslag import frequentist
     from bayeslag.likelihood import EventData
     from bayeslag.simulate import simulate
@@ -124,5 +184,5 @@ def test_limits_through_the_store_equal_limits_without_it(tmp_path):
         stored = frequentist.lag_limits_many([(data, "grb090510_lat")], ["JP", "DSR2"])
     finally:
         ex.disable_export_store()
-    assert list((tmp_path / "store").glob("*.jaxexport"))
+    assert list((tmp_path / "store").glob(f"*{ex.SUFFIX}"))
     assert [r.to_dict() for r in stored] == [r.to_dict() for r in plain]
