@@ -1,16 +1,14 @@
-"""Where a warm ``bayeslag limits`` process spends its time: reading the compiled program back.
+"""Where a warm ``bayeslag limits`` process spends its time: loading the compiled program.
 
-Issue 15's target "warm six-card ``limits`` faster than the NumPy reference" is missed at
-14 910 events on the 2-core AMD EPYC machine (README *Speed*). This script measures the part
-of that process that a NumPy analysis does not have: deserialising the compiled limit search
-from JAX's persistent compilation cache (``backend.deserialize_executable``, the call inside
-``jax._src.compilation_cache.get_executable_and_time``), for each value of ``XLA_FLAGS`` given.
+This script measures the part of a warm ``limits`` process that a NumPy analysis does not
+have: loading the limit search's stored executable (``bayeslag/_internal/exported.py``:
+``jax.experimental.serialize_executable.deserialize_and_load`` of the entry in
+``bayeslag-exported/``), for each value of ``XLA_FLAGS`` given.
 
 For each flag set, in a fresh cache folder: one ``bayeslag limits`` process (six cards, the
-simulated Mkn 501 file at boost 10, as ``bench_cli.py``) fills the cache; then a child process
-with the same ``XLA_FLAGS`` reads the cache entry of the limit search (``jit_call_exported``)
-and times ``deserialize_executable`` ``--repeats`` times; then the whole warm ``limits``
-process is timed ``--repeats`` times.
+simulated Mkn 501 file at boost 10, as ``bench_cli.py``) fills the cache and the store; then a
+child process with the same ``XLA_FLAGS`` reads the stored entry and times its loading
+``--repeats`` times; then the whole warm ``limits`` process is timed ``--repeats`` times.
 
 Usage::
 
@@ -34,23 +32,18 @@ from _machine import cpu_model, load_average
 
 CARDS = "JP,SpaM,RekaP,CInd,DSR1,DSR2"
 _CHILD = r"""
-import glob, json, sys, time
+import glob, json, pickle, sys, time, zlib
 import jax
 jax.config.update("jax_enable_x64", True)
-from jax._src import compilation_cache as cc, compiler, xla_bridge
-from jax._src.lib import xla_client
-path = glob.glob(sys.argv[1] + "/jit_call_exported-*-cache")[0]
+from jax.experimental import serialize_executable
+from bayeslag._internal import exported
+(path,) = glob.glob(sys.argv[1] + "/bayeslag-exported/*" + exported.SUFFIX)
 blob = open(path, "rb").read()
-ser, _ = cc.extract_executable_and_time(cc.decompress_executable(blob))
-backend = xla_bridge.get_backend()
-dev = backend.devices()[0]
-devs = xla_client.DeviceList((dev,))
-opts = compiler.get_compile_options(num_replicas=1, num_partitions=1,
-                                    device_assignment=[[dev]])
+_, ser, in_tree, out_tree = pickle.loads(zlib.decompress(blob))
 times = []
 for _ in range(int(sys.argv[2])):
     t = time.perf_counter()
-    backend.deserialize_executable(ser, devs, opts)
+    serialize_executable.deserialize_and_load(ser, in_tree, out_tree)
     times.append(time.perf_counter() - t)
 print(json.dumps({"compressed_bytes": len(blob), "serialized_bytes": len(ser),
                   "deserialize_s": times}))
@@ -60,8 +53,7 @@ print(json.dumps({"compressed_bytes": len(blob), "serialized_bytes": len(ser),
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--flags", nargs="*", default=["", "--xla_cpu_parallel_codegen_split_count=2",
-                                                   "--xla_backend_optimization_level=1"])
+    ap.add_argument("--flags", nargs="*", default=[""])
     ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
     out: dict = {"cpu": cpu_model(), "nproc": os.cpu_count(), "load_before": load_average(),

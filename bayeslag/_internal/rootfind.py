@@ -43,31 +43,46 @@ def _value_and_derivative(f: Callable[[jax.Array], jax.Array], x: jax.Array):
 
 
 def _minimise_bracketed(f, lo, hi, x0, iterations, xtol=1e-12):
-    """Safeguarded Newton on f' in [lo, hi] starting at x0; stops when the step < xtol·scale."""
+    """Safeguarded Newton on f' in [lo, hi] from x0; stops when the step < xtol·scale.
+
+    Returns (x, f(x), f''(x)) at the point it stops at: the loop evaluates f, f', f'' once per
+    point, the last one included, so the program holds one copy of the second-order
+    evaluation (the points and the numbers are those of a loop that moves and then evaluates
+    its end point once more).
+    """
+    nan = jnp.full_like(x0, jnp.nan)
 
     def cond(state):
-        k, lo, hi, x, step = state
-        return (k < iterations) & (jnp.abs(step) > xtol * (jnp.abs(x) + (hi - lo)))
+        return ~state[5]
 
     def body(state):
-        k, lo, hi, x, _ = state
-        _, d1, d2 = _d1_d2(f, x)
+        k, lo, hi, x, step, _, _, _ = state
+        val, d1, d2 = _d1_d2(f, x)
+        stop = (k >= iterations) | (jnp.abs(step) <= xtol * (jnp.abs(x) + (hi - lo)))
         # keep the bracket on the minimum: f' < 0 means the minimum is to the right
-        lo = jnp.where(d1 < 0, x, lo)
-        hi = jnp.where(d1 < 0, hi, x)
+        lo2 = jnp.where(d1 < 0, x, lo)
+        hi2 = jnp.where(d1 < 0, hi, x)
         newton = x - d1 / jnp.where(d2 > 0, d2, jnp.inf)
-        ok = (d2 > 0) & (newton > lo) & (newton < hi) & jnp.isfinite(newton)
-        x_new = jnp.where(ok, newton, 0.5 * (lo + hi))
+        ok = (d2 > 0) & (newton > lo2) & (newton < hi2) & jnp.isfinite(newton)
+        x_new = jnp.where(ok, newton, 0.5 * (lo2 + hi2))
         x_new = jnp.where(d1 == 0, x, x_new)
-        return k + 1, lo, hi, x_new, x_new - x
+        return (k + 1, jnp.where(stop, lo, lo2), jnp.where(stop, hi, hi2),
+                jnp.where(stop, x, x_new), jnp.where(stop, step, x_new - x), stop, val, d2)
 
-    state = (0, lo, hi, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0))
-    return jax.lax.while_loop(cond, body, state)[3]
+    state = (0, lo, hi, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0),
+             jnp.zeros_like(x0, dtype=bool), nan, nan)
+    _, _, _, x, _, _, val, d2 = jax.lax.while_loop(cond, body, state)
+    return x, val, d2
 
 
-def _root_bracketed(f, target, lo, hi, iterations, xtol=1e-12):
-    """Root of f(x) − target in [lo, hi] where the sign changes (safeguarded Newton)."""
-    f_lo = f(lo) - target
+def _root_bracketed(f, target, lo, hi, f_lo, f_hi, iterations, xtol=1e-12):
+    """Root of f(x) − target in [lo, hi] where the sign changes (safeguarded Newton).
+
+    ``f_lo`` and ``f_hi`` are f at the bracket's ends (known to the caller: grid values or the
+    minimum), so that the program evaluates f only inside the loop.
+    """
+    f_lo = f_lo - target
+    f_hi = f_hi - target
 
     def cond(state):
         k, lo, hi, _, x, step = state
@@ -87,7 +102,6 @@ def _root_bracketed(f, target, lo, hi, iterations, xtol=1e-12):
         x_new = jnp.where(r == 0, x, x_new)
         return k + 1, lo2, hi2, f_lo2, x_new, x_new - x
 
-    f_hi = f(hi) - target
     x0 = 0.5 * (lo + hi)
     state = (0, lo, hi, f_lo, x0, jnp.asarray(jnp.inf, dtype=jnp.float64) * jnp.ones_like(x0))
     root = jax.lax.while_loop(cond, body, state)[4]
@@ -108,7 +122,8 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     The grid must resolve the profile's basin (a few points inside the Δ-interval); the refined
     points are exact to the iteration's convergence (~1e-12 relative for smooth profiles).
     A crossing that does not occur inside the grid range is returned as NaN ("unbounded").
-    ``values`` may pass f on the grid when it is already known.
+    ``values`` may pass f on the grid when it is already known (they must be f's values
+    there: the crossings' brackets take their end values from them).
 
     ``candidates`` (C, 3): brackets ``[lo, hi, x0]`` where the minimum may also lie, for a
     basin narrower than the grid's cells that is known from elsewhere (a combination of
@@ -117,6 +132,12 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     one replaces the grid's minimum only where its value is
     lower by more than :data:`CANDIDATE_MARGIN` (so a grid that resolves the basin gives the
     same numbers as without candidates). The crossings are then bracketed from it.
+
+    The program holds f at most three times: the grid scan (unless ``values`` are given), one
+    second-order evaluation in the minimiser (the grid's best cell and every candidate are
+    minimised side by side, :func:`jax.vmap`) and one first-order evaluation in the root
+    finder (both crossings side by side); this keeps the compiled search small, which is
+    what a command's stored program costs to load.
     """
     values = jax.lax.map(f, grid) if values is None else values
     values = jnp.where(jnp.isfinite(values), values, jnp.inf)
@@ -124,39 +145,48 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     i = jnp.argmin(values)
     lo = grid[jnp.maximum(i - 1, 0)]
     hi = grid[jnp.minimum(i + 1, n - 1)]
-    x_min = _minimise_bracketed(f, lo, hi, grid[i], newton_iterations)
-    f_min_val, _, curv = _d1_d2(f, x_min)
+    if candidates is None:
+        x_ref, f_ref, curv = _minimise_bracketed(f, lo, hi, grid[i], newton_iterations)
+    else:
+        xs, fs, cs = jax.vmap(
+            lambda a, b, x0: _minimise_bracketed(f, a, b, x0, newton_iterations))(
+            jnp.concatenate([lo[None], candidates[:, 0]]),
+            jnp.concatenate([hi[None], candidates[:, 1]]),
+            jnp.concatenate([grid[i][None], candidates[:, 2]]))
+        x_ref, f_ref, curv = xs[0], fs[0], cs[0]
     # never report a refined minimum worse than the best grid point
-    better_grid = values[i] < f_min_val
-    x_min = jnp.where(better_grid, grid[i], x_min)
-    f_min = jnp.minimum(values[i], f_min_val)
+    better_grid = values[i] < f_ref
+    x_min = jnp.where(better_grid, grid[i], x_ref)
+    f_min = jnp.minimum(values[i], f_ref)
     took = jnp.asarray(False)
     if candidates is not None:
-        for c in range(candidates.shape[0]):
-            lo_c, hi_c, x0_c = candidates[c, 0], candidates[c, 1], candidates[c, 2]
-            x_c = _minimise_bracketed(f, lo_c, hi_c, x0_c, newton_iterations)
-            f_c = f(x_c)
+        for c in range(1, candidates.shape[0] + 1):
+            f_c = fs[c]
             take = jnp.isfinite(f_c) & (f_c < f_min - CANDIDATE_MARGIN)
-            x_min = jnp.where(take, x_c, x_min)
+            x_min = jnp.where(take, xs[c], x_min)
             f_min = jnp.where(take, f_c, f_min)
+            curv = jnp.where(take, cs[c], curv)
             took = took | take
-        curv = _d1_d2(f, x_min)[2]
     target = f_min + delta
     above = values >= target
     # Brackets start at the refined minimum, not at the best grid point: when the interval is
     # narrower than the grid spacing, that grid point may itself lie above the target.
     right = above & (grid > x_min)
     j_r = jnp.where(jnp.any(right), jnp.argmax(right), n - 1)
-    x_high = _root_bracketed(f, target, jnp.maximum(grid[jnp.maximum(j_r - 1, 0)], x_min),
-                             grid[j_r], newton_iterations)
-    x_high = jnp.where(jnp.any(right), x_high, jnp.nan)
-
+    below_r = grid[jnp.maximum(j_r - 1, 0)]
+    lo_r = jnp.maximum(below_r, x_min)
+    f_lo_r = jnp.where(below_r >= x_min, values[jnp.maximum(j_r - 1, 0)], f_min)
     left = above & (grid < x_min)
     j_l = jnp.where(jnp.any(left), n - 1 - jnp.argmax(left[::-1]), 0)
-    x_low = _root_bracketed(f, target, grid[j_l],
-                            jnp.minimum(grid[jnp.minimum(j_l + 1, n - 1)], x_min),
-                            newton_iterations)
-    x_low = jnp.where(jnp.any(left), x_low, jnp.nan)
+    above_l = grid[jnp.minimum(j_l + 1, n - 1)]
+    hi_l = jnp.minimum(above_l, x_min)
+    f_hi_l = jnp.where(above_l <= x_min, values[jnp.minimum(j_l + 1, n - 1)], f_min)
+    roots = jax.vmap(lambda a, b, fa, fb: _root_bracketed(f, target, a, b, fa, fb,
+                                                           newton_iterations))(
+        jnp.stack([lo_r, grid[j_l]]), jnp.stack([grid[j_r], hi_l]),
+        jnp.stack([f_lo_r, values[j_l]]), jnp.stack([values[j_r], f_hi_l]))
+    x_high = jnp.where(jnp.any(right), roots[0], jnp.nan)
+    x_low = jnp.where(jnp.any(left), roots[1], jnp.nan)
     return ProfileResult(x_min=x_min, f_min=f_min, x_low=x_low, x_high=x_high, curvature=curv,
                          at_edge=((i == 0) | (i == n - 1)) & ~took)
 

@@ -606,3 +606,44 @@ def test_profile_search_candidates_find_a_basin_narrower_than_the_grid():
     a = profile_search(wide, grid, DELTA)
     b = profile_search(wide, grid, DELTA, candidates=jnp.asarray([[0.0, 2.0, 1.0]]))
     assert [float(v) for v in a] == [float(v) for v in b]
+
+
+def test_profile_search_traces_the_profile_three_times_at_most():
+    """The compiled search holds f once per stage (the grid scan, one second-order evaluation
+    in the minimiser, one first-order evaluation in the root finder), with or without
+    candidates and whatever their number: what keeps the stored program of ``limits`` small
+    (bayeslag/_internal/exported.py). Counted as the times JAX runs f's Python body."""
+    traces = []
+
+    def f(x):
+        traces.append(1)
+        return 0.5 * (x - 1.0) ** 2
+
+    grid = jnp.linspace(-10.0, 10.0, 21)
+    jax.make_jaxpr(lambda g: profile_search(f, g, DELTA))(grid)
+    assert len(traces) == 3
+    traces.clear()
+    jax.make_jaxpr(lambda g, v: profile_search(f, g, DELTA, values=v))(grid, grid ** 2)
+    assert len(traces) == 2
+    traces.clear()
+    cands = jnp.asarray([[0.0, 2.0, 1.0], [3.0, 4.0, 3.5], [-4.0, -3.0, -3.5]])
+    jax.make_jaxpr(lambda g: profile_search(f, g, DELTA, candidates=cands))(grid)
+    assert len(traces) == 3
+
+
+def test_profile_search_curvature_is_at_the_reported_minimum():
+    """f''(x_min) of the basin that wins, the grid's or a candidate's, against JAX's own second
+    derivative there; at the narrow well it is ≈ depth/w² + 1 (analytic, the well's centre
+    sitting 0.3 % of w from the minimum)."""
+    c, w, depth = 3.37, 0.02, 50.0
+
+    def f(x):
+        return 0.5 * (x - 1.0) ** 2 - depth * jnp.exp(-0.5 * ((x - c) / w) ** 2)
+
+    grid = jnp.linspace(-10.0, 10.0, 21)
+    plain = profile_search(f, grid, DELTA)
+    d2 = jax.grad(jax.grad(f))
+    assert float(plain.curvature) == pytest.approx(float(d2(plain.x_min)), rel=1e-9)
+    res = profile_search(f, grid, DELTA, candidates=jnp.asarray([[3.33, 3.41, 3.375]]))
+    assert float(res.curvature) == pytest.approx(float(d2(res.x_min)), rel=1e-9)
+    assert float(res.curvature) == pytest.approx(depth / w ** 2 + 1.0, rel=1e-3)
