@@ -13,7 +13,8 @@ which then only run it.
 Key of a stored program (any change gives a new entry, never a stale program): the function's
 name, its static arguments (``repr``), the tree structure of the array arguments (with the
 static data of every node: template kinds, component counts), every leaf's shape and dtype,
-the JAX and jaxlib versions, the backend and its platform version, the x64 flag, the host CPU
+the JAX and jaxlib versions, the backend and its platform version, the x64 flag,
+``XLA_FLAGS``, the host CPU
 (model and instruction-set flags: XLA's CPU code is built for the machine that compiled it,
 so a cache folder shared between machines never hands one another's code), and a fingerprint
 of bayeslag's own source files (their contents). Without a store (the library used
@@ -129,7 +130,8 @@ def _key(name: str, static: tuple[Any, ...], treedef: Any, leaves: Sequence[Any]
              repr([(tuple(np_shape(x)), str(np_dtype(x))) for x in leaves]),
              jax.__version__, jaxlib.__version__, jax.default_backend(),
              jax.devices()[0].client.platform_version,
-             str(bool(jax.config.jax_enable_x64)), host_fingerprint(), source_fingerprint()]
+             str(bool(jax.config.jax_enable_x64)), os.environ.get("XLA_FLAGS", ""),
+             host_fingerprint(), source_fingerprint()]
     for p in parts:
         h.update(p.encode())
         h.update(b"\0")

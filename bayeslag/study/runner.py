@@ -33,7 +33,7 @@ from bayeslag.study.executors import (
     progress_bar,
 )
 from bayeslag.study.grids import grid_chunk
-from bayeslag.study.specs import analysis_chunk_specs, grid_chunk_specs
+from bayeslag.study.specs import analysis_chunk_specs, block_rows, grid_chunk_specs
 from bayeslag.study.store import (
     chunk_layout,
     chunk_path,
@@ -194,7 +194,12 @@ def _run_locked(config: StudyConfig, out: Path, lock: RunLock, *, executor: str,
             return (spec, {s: load_chunk(chunk_path(out, "grid", k), h, layouts[k])
                            for s, k in spec["grid_keys"].items()})
 
-        kinds2 = [(s["statistics"], s["injection"], len(s.get("grid_keys", ()))) for s in todo2]
+        # what stage 2's compiled programs depend on (every shape): chunks of one kind share
+        # them, so only the first of a kind compiles; statistics and injection do not matter
+        kinds2 = [(block_rows(config, int(s["block"])), tuple(sorted(s["grid_points"].items())),
+                   tuple(s["models"]), int(s["quadrature_points"]),
+                   tuple((n, tuple(g["sources"])) for n, g in s["groups"].items()))
+                  for s in todo2]
         for i, res in ex.map_unordered(analysis_chunk, _LazyArgs(todo2, args_of), kinds2):
             ana_s += float(res["seconds"][0])
             atomic_savez(chunk_path(out, "analysis", todo2[i]["key"]),
