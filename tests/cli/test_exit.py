@@ -93,4 +93,3 @@ def test_the_command_keeps_its_output_and_status(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "bayeslag.cli", "kappa", "--model", "nosuch",
                           "--z", "1"], env=env, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "nosuch" in bad.stderr
-
