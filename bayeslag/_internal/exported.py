@@ -148,9 +148,26 @@ def np_dtype(x: Any) -> Any:
     return getattr(x, "dtype", None) or np.asarray(x).dtype
 
 
+#: Age [s] after which a temporary file of a writer that was killed is removed.
+STALE_TEMPORARY_S = 3600.0
+
+
 def _evict(folder: Path) -> None:
+    """Keep the newest :data:`MAX_ENTRIES` entries; remove the rest.
+
+    Also removed: temporary files older than :data:`STALE_TEMPORARY_S` (a writer that was
+    killed) and the ``.jaxexport`` entries of earlier bayeslag versions.
+    """
+    import time
+
     entries = sorted(folder.glob(f"*{SUFFIX}"), key=lambda p: p.stat().st_mtime)
-    for p in entries[:max(0, len(entries) - MAX_ENTRIES)]:
+    old = entries[:max(0, len(entries) - MAX_ENTRIES)] + list(folder.glob("*.jaxexport"))
+    now = time.time()
+    for p in folder.glob(".tmp-*.part"):
+        with _suppress():
+            if now - p.stat().st_mtime > STALE_TEMPORARY_S:
+                old.append(p)
+    for p in old:
         with _suppress():
             p.unlink()
 
@@ -247,7 +264,7 @@ def exported_jit(fn: Callable, static_argnums: tuple[int, ...] = ()) -> Callable
         dynamic = tuple(a for i, a in enumerate(args) if i not in static_argnums)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
         # in-process lookup on what the key is made of; the file's hash only on a miss
-        local = (repr(static), treedef,
+        local = (repr(static), treedef, bool(jax.config.jax_enable_x64),
                  tuple((np_shape(x), str(np_dtype(x))) for x in leaves))
         compiled = memo.get(local)
         if compiled is not None:
@@ -258,7 +275,11 @@ def exported_jit(fn: Callable, static_argnums: tuple[int, ...] = ()) -> Callable
         if compiled is not None:
             try:
                 out = compiled(*leaves)
-            except jax.errors.JaxRuntimeError:  # an entry that loads but cannot run
+            except jax.errors.JaxRuntimeError as exc:
+                # an entry that loads but cannot run (jaxlib: "NOT_FOUND: Function ... not
+                # found"): compiled again below; any other failure is the program's own
+                if "not found" not in str(exc).lower():
+                    raise
                 with _suppress():
                     path.unlink()
             else:

@@ -58,7 +58,9 @@ def _minimise_bracketed(f, lo, hi, x0, iterations, xtol=1e-12):
     def body(state):
         k, lo, hi, x, step, _, _, _ = state
         val, d1, d2 = _d1_d2(f, x)
-        stop = (k >= iterations) | (jnp.abs(step) <= xtol * (jnp.abs(x) + (hi - lo)))
+        # the negation of a loop condition `k < iterations and |step| > tol`: a NaN step
+        # (a NaN bracket) stops at once, as that loop did
+        stop = (k >= iterations) | ~(jnp.abs(step) > xtol * (jnp.abs(x) + (hi - lo)))
         # keep the bracket on the minimum: f' < 0 means the minimum is to the right
         lo2 = jnp.where(d1 < 0, x, lo)
         hi2 = jnp.where(d1 < 0, hi, x)
@@ -123,7 +125,9 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     points are exact to the iteration's convergence (~1e-12 relative for smooth profiles).
     A crossing that does not occur inside the grid range is returned as NaN ("unbounded").
     ``values`` may pass f on the grid when it is already known (they must be f's values
-    there: the crossings' brackets take their end values from them).
+    there: the crossings' brackets take their end values from them). Non-finite values count
+    as +inf, above every target (a NaN or −inf grid value next to a crossing no longer
+    decides the bracket's sign as a fresh evaluation of f there would have).
 
     ``candidates`` (C, 3): brackets ``[lo, hi, x0]`` where the minimum may also lie, for a
     basin narrower than the grid's cells that is known from elsewhere (a combination of
@@ -148,11 +152,14 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     if candidates is None:
         x_ref, f_ref, curv = _minimise_bracketed(f, lo, hi, grid[i], newton_iterations)
     else:
+        # lanes: the grid's best cell, the best grid point itself (a bracket of one point:
+        # f'' there, for when it is the minimum reported) and the candidates
+        g_i = grid[i][None]
         xs, fs, cs = jax.vmap(
             lambda a, b, x0: _minimise_bracketed(f, a, b, x0, newton_iterations))(
-            jnp.concatenate([lo[None], candidates[:, 0]]),
-            jnp.concatenate([hi[None], candidates[:, 1]]),
-            jnp.concatenate([grid[i][None], candidates[:, 2]]))
+            jnp.concatenate([lo[None], g_i, candidates[:, 0]]),
+            jnp.concatenate([hi[None], g_i, candidates[:, 1]]),
+            jnp.concatenate([g_i, g_i, candidates[:, 2]]))
         x_ref, f_ref, curv = xs[0], fs[0], cs[0]
     # never report a refined minimum worse than the best grid point
     better_grid = values[i] < f_ref
@@ -160,7 +167,8 @@ def profile_search(f: Callable[[jax.Array], jax.Array], grid: jax.Array, delta: 
     f_min = jnp.minimum(values[i], f_ref)
     took = jnp.asarray(False)
     if candidates is not None:
-        for c in range(1, candidates.shape[0] + 1):
+        curv = jnp.where(better_grid, cs[1], curv)  # f'' at the x_min reported
+        for c in range(2, candidates.shape[0] + 2):
             f_c = fs[c]
             take = jnp.isfinite(f_c) & (f_c < f_min - CANDIDATE_MARGIN)
             x_min = jnp.where(take, xs[c], x_min)

@@ -172,6 +172,10 @@ def exit_process(status: int) -> NoReturn:
     import atexit
     import threading
 
+    if not isinstance(status, int):  # as sys.exit: None is 0, anything else is printed, 1
+        if status is not None:
+            print(status, file=sys.stderr)
+        status = 0 if status is None else 1
     if (os.environ.get("BAYESLAG_FULL_EXIT", "").strip() not in ("", "0")
             or any(t is not threading.main_thread() and t.is_alive() and not t.daemon
                    for t in threading.enumerate())):

@@ -42,10 +42,22 @@ def ends(monkeypatch):
     return ran
 
 
-def test_fast_exit_runs_atexit_then_os_exit(ends):
+@pytest.fixture
+def alone(monkeypatch):
+    """Only the main thread (another test may leave an idle pool thread behind)."""
+    monkeypatch.setattr(threading, "enumerate", lambda: [threading.main_thread()])
+
+
+def test_fast_exit_runs_atexit_then_os_exit(ends, alone):
     with pytest.raises(_Ended) as e:
         cli_main.exit_process(3)
     assert (e.value.how, e.value.status) == ("os._exit", 3) and ends == ["atexit"]
+
+
+def test_a_status_of_none_is_zero_as_with_sys_exit(ends, alone):
+    with pytest.raises(_Ended) as e:
+        cli_main.exit_process(None)
+    assert (e.value.how, e.value.status) == ("os._exit", 0)
 
 
 def test_full_exit_on_request(ends, monkeypatch):
@@ -68,7 +80,7 @@ def test_full_exit_while_another_thread_runs(ends):
     assert e.value.how == "sys.exit" and ends == []
 
 
-def test_full_exit_when_stdout_cannot_be_flushed(ends, monkeypatch):
+def test_full_exit_when_stdout_cannot_be_flushed(ends, alone, monkeypatch):
     class Closed:
         def flush(self):
             raise BrokenPipeError(32, "Broken pipe")

@@ -146,6 +146,41 @@ def test_an_entry_that_loads_but_fails_to_run_is_replaced(store, monkeypatch):
     assert path.is_file() and len(calls) == 2  # and stored again
 
 
+def test_another_runtime_error_of_a_stored_program_is_raised_and_the_entry_kept(store,
+                                                                               monkeypatch):
+    from jax.experimental import serialize_executable
+
+    ex.exported_jit(_fn, static_argnums=(1,))(*_args())
+    (path,) = store.glob(f"*{ex.SUFFIX}")
+
+    def out_of_memory(*a, **k):
+        def run(*leaves):
+            raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: out of memory")
+        return run
+
+    monkeypatch.setattr(serialize_executable, "deserialize_and_load", out_of_memory)
+    with pytest.raises(jax.errors.JaxRuntimeError, match="RESOURCE_EXHAUSTED"):
+        ex.exported_jit(_fn, static_argnums=(1,))(*_args())
+    assert path.is_file()
+
+
+def test_stale_temporaries_and_old_format_entries_are_removed(store, monkeypatch):
+    import os
+    import time
+
+    old_tmp = store / ".tmp-abc.part"
+    old_tmp.write_bytes(b"half")
+    past = time.time() - 2 * ex.STALE_TEMPORARY_S
+    os.utime(old_tmp, (past, past))
+    fresh_tmp = store / ".tmp-def.part"  # a writer that may still be running
+    fresh_tmp.write_bytes(b"half")
+    legacy = store / ("0" * 40 + ".jaxexport")
+    legacy.write_bytes(b"StableHLO of an earlier version")
+    ex.exported_jit(_fn, static_argnums=(1,))(*_args())  # stores an entry: evicts
+    assert not old_tmp.exists() and not legacy.exists() and fresh_tmp.exists()
+    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 1
+
+
 def test_a_folder_others_may_write_is_not_used(tmp_path):
     folder = tmp_path / "shared"
     folder.mkdir()

@@ -623,7 +623,8 @@ def test_profile_search_traces_the_profile_three_times_at_most():
     jax.make_jaxpr(lambda g: profile_search(f, g, DELTA))(grid)
     assert len(traces) == 3
     traces.clear()
-    jax.make_jaxpr(lambda g, v: profile_search(f, g, DELTA, values=v))(grid, grid ** 2)
+    jax.make_jaxpr(lambda g, v: profile_search(f, g, DELTA, values=v))(
+        grid, 0.5 * (grid - 1.0) ** 2)
     assert len(traces) == 2
     traces.clear()
     cands = jnp.asarray([[0.0, 2.0, 1.0], [3.0, 4.0, 3.5], [-4.0, -3.0, -3.5]])
@@ -647,3 +648,19 @@ def test_profile_search_curvature_is_at_the_reported_minimum():
     res = profile_search(f, grid, DELTA, candidates=jnp.asarray([[3.33, 3.41, 3.375]]))
     assert float(res.curvature) == pytest.approx(float(d2(res.x_min)), rel=1e-9)
     assert float(res.curvature) == pytest.approx(depth / w ** 2 + 1.0, rel=1e-3)
+
+
+def test_profile_search_with_a_nan_grid_value_at_a_crossing_bracket():
+    """A grid value that is NaN (an impossible event there) counts as above the target: the
+    bracket it ends still holds the crossing, found by evaluating f inside it (brentq on the
+    same parabola for reference, tolerance that of the root finder)."""
+    f = lambda x: ((x - 0.3) / 0.8) ** 2  # noqa: E731
+    grid = jnp.linspace(-10.0, 10.0, 21)
+    values = f(grid)
+    clean = profile_search(f, grid, DELTA, values=values)
+    j = int(np.searchsorted(np.asarray(grid), float(clean.x_low))) - 1  # the outer left node
+    dirty = profile_search(f, grid, DELTA, values=values.at[j].set(jnp.nan))
+    lo = brentq(lambda x: float(f(x)) - DELTA, -10.0, 0.3, xtol=1e-14)
+    assert float(dirty.x_low) == pytest.approx(lo, abs=1e-10)
+    assert float(dirty.x_high) == float(clean.x_high)
+    assert float(dirty.x_min) == float(clean.x_min)
