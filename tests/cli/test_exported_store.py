@@ -205,8 +205,9 @@ def test_an_unwritable_folder_leaves_the_store_off(tmp_path):
 
 
 @pytest.mark.slow  # two compilations of the profile search (~30-60 s): run by .ci/run
-def test_limits_through_the_store_equal_limits_without_it(tmp_path):
-    """The stored limit search gives the numbers of the plain one, bit for bit."""
+def test_limits_through_the_store_equal_limits_without_it(tmp_path, monkeypatch):
+    """The stored limit search gives the numbers of the plain one, bit for bit: freshly
+    compiled, and loaded from its file by a new wrapper (a second process's path)."""
     from bayeslag import frequentist
     from bayeslag.likelihood import EventData
     from bayeslag.simulate import simulate
@@ -217,7 +218,13 @@ def test_limits_through_the_store_equal_limits_without_it(tmp_path):
     ex.enable_export_store(tmp_path / "store")
     try:
         stored = frequentist.lag_limits_many([(data, "grb090510_lat")], ["JP", "DSR2"])
+        assert list((tmp_path / "store").glob(f"*{ex.SUFFIX}"))
+        # a miss would compile and store again
+        monkeypatch.setattr(ex, "_store", lambda *a: pytest.fail("compiled, not loaded"))
+        monkeypatch.setattr(frequentist, "_source_profile_jit", ex.exported_jit(
+            frequentist._source_profile_values, static_argnums=(2,)))
+        loaded = frequentist.lag_limits_many([(data, "grb090510_lat")], ["JP", "DSR2"])
     finally:
         ex.disable_export_store()
-    assert list((tmp_path / "store").glob(f"*{ex.SUFFIX}"))
     assert [r.to_dict() for r in stored] == [r.to_dict() for r in plain]
+    assert [r.to_dict() for r in loaded] == [r.to_dict() for r in plain]
