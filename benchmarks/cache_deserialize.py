@@ -32,14 +32,14 @@ from _machine import cpu_model, load_average
 
 CARDS = "JP,SpaM,RekaP,CInd,DSR1,DSR2"
 _CHILD = r"""
-import glob, json, pickle, sys, time, zlib
+import glob, json, sys, time
 import jax
 jax.config.update("jax_enable_x64", True)
 from jax.experimental import serialize_executable
 from bayeslag._internal import exported
 (path,) = glob.glob(sys.argv[1] + "/bayeslag-exported/*" + exported.SUFFIX)
 blob = open(path, "rb").read()
-_, ser, in_tree, out_tree = pickle.loads(zlib.decompress(blob))
+ser, in_tree, out_tree = exported.read_entry(blob)
 times = []
 for _ in range(int(sys.argv[2])):
     t = time.perf_counter()

@@ -46,7 +46,8 @@ from typing import Any
 import jax
 
 __all__ = ["MAX_ENTRIES", "SUFFIX", "disable_export_store", "enable_export_store",
-           "export_store", "exported_jit", "host_fingerprint", "source_fingerprint"]
+           "export_store", "exported_jit", "host_fingerprint", "read_entry",
+           "source_fingerprint"]
 
 #: Most programs kept in the store (each 0.1–1 MB compressed); older ones are removed first.
 MAX_ENTRIES = 64
@@ -180,6 +181,17 @@ class _suppress:
         return exc[0] is not None and issubclass(exc[0], OSError)
 
 
+def read_entry(blob: bytes) -> tuple[bytes, Any, Any]:
+    """(serialized executable, in_tree, out_tree) of an entry's bytes; ValueError if foreign.
+
+    What ``jax.experimental.serialize_executable.deserialize_and_load`` takes.
+    """
+    fmt, serialized, in_tree, out_tree = pickle.loads(zlib.decompress(blob))
+    if fmt != FORMAT:
+        raise ValueError(f"foreign entry {fmt!r}")
+    return serialized, in_tree, out_tree
+
+
 def _load(path: Path) -> Any | None:
     """The stored program at ``path``, or None (absent; a corrupt or foreign entry is removed)."""
     from jax.experimental import serialize_executable
@@ -189,10 +201,7 @@ def _load(path: Path) -> Any | None:
     except OSError:
         return None
     try:
-        fmt, serialized, in_tree, out_tree = pickle.loads(zlib.decompress(blob))
-        if fmt != FORMAT:
-            raise ValueError(f"foreign entry {fmt!r}")
-        compiled = serialize_executable.deserialize_and_load(serialized, in_tree, out_tree)
+        compiled = serialize_executable.deserialize_and_load(*read_entry(blob))
     except Exception:  # a truncated, corrupt or foreign file: compile again
         with _suppress():
             path.unlink()

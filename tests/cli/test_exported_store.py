@@ -94,11 +94,13 @@ def test_the_store_keeps_at_most_max_entries(store, monkeypatch):
     assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
 
 
-def test_the_key_holds_the_source_fingerprint(store, monkeypatch):
-    """Other bayeslag sources (an edited checkout, another version) never reuse a program."""
+@pytest.mark.parametrize("fingerprint", ["source_fingerprint", "host_fingerprint"])
+def test_the_key_holds_the_sources_and_the_host_cpu(store, monkeypatch, fingerprint):
+    """Other bayeslag sources (an edited checkout, another version) never reuse a program, and
+    a cache folder shared by two machines never hands one the other's machine code."""
     f = ex.exported_jit(_fn, static_argnums=(1,))
     f(*_args())
-    monkeypatch.setattr(ex, "source_fingerprint", lambda: "another checkout")
+    monkeypatch.setattr(ex, fingerprint, lambda: "another checkout or CPU")
     ex.exported_jit(_fn, static_argnums=(1,))(*_args())
     assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
 
@@ -187,15 +189,6 @@ def test_a_folder_others_may_write_is_not_used(tmp_path):
     folder.chmod(0o777)
     assert ex.enable_export_store(folder) is None
     assert ex.export_store() is None
-
-
-def test_the_key_holds_the_host_cpu(store, monkeypatch):
-    """A cache folder shared by two machines never hands one the other's machine code."""
-    f = ex.exported_jit(_fn, static_argnums=(1,))
-    f(*_args())
-    monkeypatch.setattr(ex, "host_fingerprint", lambda: "another CPU")
-    ex.exported_jit(_fn, static_argnums=(1,))(*_args())
-    assert len(list(store.glob(f"*{ex.SUFFIX}"))) == 2
 
 
 def test_an_unwritable_folder_leaves_the_store_off(tmp_path):
